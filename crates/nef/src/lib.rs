@@ -21,6 +21,7 @@ pub mod builder;
 pub mod cache;
 pub mod dists;
 pub mod error;
+pub mod fastmath;
 pub mod network;
 pub mod neurons;
 pub mod simulator;

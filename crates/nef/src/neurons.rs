@@ -160,25 +160,59 @@ impl Default for Lif {
     }
 }
 
+/// Constants of one LIF step, computed once per call.
+#[derive(Clone, Copy)]
+struct LifStep {
+    dt: f64,
+    /// `1/τ_rc` in 1/s: the step uses `−Δ·(1/τ_rc)` where Nengo divides (≤ 1 ulp apart).
+    inv_tau_rc: f64,
+    tau_rc: f64,
+    tau_ref: f64,
+    min_voltage: f64,
+    /// `expm1(−dt/τ_rc)`: the factor of a whole, non-refractory step.
+    k_full: f64,
+    /// True when `dt/τ_rc ≤ SMALL_ARG_MAX`, so every partial-step argument is in the polynomial's
+    /// range and the branch-free kernel applies.
+    small: bool,
+}
+
 impl Lif {
-    /// The LIF update of one neuron; returns true if it spiked. Same operations, in the same order,
-    /// as `nengo.LIF.step`, so results match Nengo bit for bit.
+    fn consts(&self, dt: f64) -> LifStep {
+        let inv_tau_rc = 1.0 / self.tau_rc;
+        LifStep {
+            dt,
+            inv_tau_rc,
+            tau_rc: self.tau_rc,
+            tau_ref: self.tau_ref,
+            min_voltage: self.min_voltage,
+            k_full: (-dt / self.tau_rc).exp_m1(),
+            small: dt * inv_tau_rc <= crate::fastmath::SMALL_ARG_MAX,
+        }
+    }
+}
+
+impl LifStep {
+    /// The LIF update of one neuron; returns true if it spiked. The operations of `nengo.LIF.step`
+    /// in the same order, with `expm1`/`log1p` from [`crate::fastmath`] (< 1 ulp from the exact
+    /// value on the arguments that occur, the C library outside them). The reference for the
+    /// branch-free [`LifStep::block`], which gives the same bits.
     #[inline(always)]
-    fn step_one(&self, dt: f64, k_full: f64, j: f64, v: &mut f64, r: &mut f64) -> bool {
+    fn step_one(&self, j: f64, v: &mut f64, r: &mut f64) -> bool {
+        let dt = self.dt;
         let rr = *r - dt;
         let delta = (dt - rr).clamp(0.0, dt);
         // v -= (J - v) * expm1(-Δ/τ_rc); the full-step factor is precomputed
         let em1 = if delta == dt {
-            k_full
+            self.k_full
         } else if delta == 0.0 {
             -0.0 // = expm1(-0/τ_rc): fully refractory, the voltage stays
         } else {
-            (-delta / self.tau_rc).exp_m1()
+            crate::fastmath::expm1(-delta * self.inv_tau_rc)
         };
         let mut vv = *v - (j - *v) * em1;
         *r = rr;
         if vv > 1.0 {
-            let t_spike = dt + self.tau_rc * (-(vv - 1.0) / (j - 1.0)).ln_1p();
+            let t_spike = dt + self.tau_rc * crate::fastmath::log1p(-(vv - 1.0) / (j - 1.0));
             *r = self.tau_ref + t_spike;
             vv = 0.0;
             *v = vv;
@@ -190,7 +224,115 @@ impl Lif {
         *v = vv;
         false
     }
+
+    /// One block of at most [`BLOCK`] neurons, branch-free so the compiler vectorises it: every
+    /// neuron takes every path (whole step, frozen, partial step with the `expm1` polynomial,
+    /// spike with the `log1p` polynomial) and selects its own. Requires `self.small`. The rare
+    /// spike whose `log1p` argument lies outside the polynomial's range (only possible when a
+    /// voltage starts above threshold) is left untouched and flagged 2, for
+    /// [`LifStep::step_one`]; spikes are flagged 1. Same bits as `step_one` on every neuron.
+    #[inline(always)]
+    fn block(
+        &self,
+        j_at: impl Fn(usize) -> f64,
+        vs: &mut [f64],
+        rs: &mut [f64],
+        flags: &mut [u8; BLOCK],
+    ) {
+        use crate::fastmath::{expm1_small, log1p_small, SMALL_ARG_MAX};
+        let m = vs.len().min(rs.len()).min(BLOCK);
+        let (vs, rs) = (&mut vs[..m], &mut rs[..m]);
+        let dt = self.dt;
+        for i in 0..m {
+            let j = j_at(i);
+            let v = vs[i];
+            let r = rs[i];
+            let rn = r - dt;
+            let d = dt - rn; // step_one's Δ = clamp(d, 0, dt)
+            let whole = d >= dt;
+            let frozen = d <= 0.0;
+            let partial = expm1_small(-d * self.inv_tau_rc);
+            let em1 = if whole {
+                self.k_full
+            } else if frozen {
+                -0.0
+            } else {
+                partial
+            };
+            let vv = v - (j - v) * em1;
+            let spike = vv > 1.0;
+            let y = -(vv - 1.0) / (j - 1.0);
+            let in_range = (-SMALL_ARG_MAX..=0.0).contains(&y);
+            let t_spike = dt + self.tau_rc * log1p_small(y);
+            let fallback = spike & !in_range;
+            let v_new = if spike {
+                0.0
+            } else if vv < self.min_voltage {
+                self.min_voltage
+            } else {
+                vv
+            };
+            let r_new = if spike { self.tau_ref + t_spike } else { rn };
+            flags[i] = spike as u8 | ((fallback as u8) << 1);
+            vs[i] = if fallback { v } else { v_new };
+            rs[i] = if fallback { r } else { r_new };
+        }
+    }
+
+    /// Steps `n` neurons whose input current is `j_at(i)`: [`LifStep::block`] per block, then
+    /// the flagged neurons (spike indices into `out.spiked`, out-of-range ones through
+    /// `step_one`). Without `self.small`, `step_one` on every neuron.
+    #[inline(always)]
+    fn run(
+        &self,
+        n: usize,
+        j_at: impl Fn(usize) -> f64,
+        state: &mut NeuronState,
+        out: &mut StepOutput,
+    ) {
+        out.spiked.clear();
+        let (vs, rs) = (&mut state.voltage[..n], &mut state.refractory_time[..n]);
+        if !self.small {
+            for i in 0..n {
+                if self.step_one(j_at(i), &mut vs[i], &mut rs[i]) {
+                    out.spiked.push(i as u32);
+                }
+            }
+            return;
+        }
+        let mut flags = [0u8; BLOCK];
+        let mut idx = [0u32; BLOCK];
+        for (b, (vb, rb)) in vs.chunks_mut(BLOCK).zip(rs.chunks_mut(BLOCK)).enumerate() {
+            let start = b * BLOCK;
+            let m = vb.len();
+            self.block(|i| j_at(start + i), vb, rb, &mut flags);
+            // branch-free compaction of the flagged neurons (spikes are too frequent and too
+            // irregular for a predicted branch per neuron)
+            let mut count = 0;
+            let mut any_fallback = 0u8;
+            for (i, &f) in flags[..m].iter().enumerate() {
+                idx[count] = (start + i) as u32;
+                count += (f != 0) as usize;
+                any_fallback |= f;
+            }
+            if any_fallback & 2 == 0 {
+                out.spiked.extend_from_slice(&idx[..count]);
+                continue;
+            }
+            for &g in &idx[..count] {
+                let i = g as usize - start;
+                let spiked =
+                    flags[i] & 2 == 0 || self.step_one(j_at(g as usize), &mut vb[i], &mut rb[i]);
+                if spiked {
+                    out.spiked.push(g);
+                }
+            }
+        }
+    }
 }
+
+/// Neurons per block of the branch-free LIF kernel (its flags live on the stack).
+const BLOCK: usize = 256;
 
 impl NeuronType for Lif {
     fn name(&self) -> String {
@@ -218,14 +360,20 @@ impl NeuronType for Lif {
         lif_max_rate_intercept(gain, bias, self.tau_rc, self.tau_ref)
     }
     fn step(&self, dt: f64, j: &[f64], state: &mut NeuronState, out: &mut StepOutput) {
-        out.spiked.clear();
-        let k_full = (-dt / self.tau_rc).exp_m1();
-        let (vs, rs) = (&mut state.voltage, &mut state.refractory_time);
-        for (i, ((&ji, v), r)) in j.iter().zip(vs.iter_mut()).zip(rs.iter_mut()).enumerate() {
-            if self.step_one(dt, k_full, ji, v, r) {
-                out.spiked.push(i as u32);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if avx512() {
+                // SAFETY: the CPU supports AVX-512 F/VL/DQ/BW and FMA (checked just above).
+                unsafe { self.step_avx512(dt, j, state, out) };
+                return;
+            }
+            if avx2_fma() {
+                // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+                unsafe { self.step_avx2(dt, j, state, out) };
+                return;
             }
         }
+        self.step_impl(dt, j, state, out);
     }
     fn rates_in_place(&self, j: &mut [f64]) {
         for x in j.iter_mut() {
@@ -245,8 +393,13 @@ impl NeuronType for Lif {
     ) {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2 (checked just above).
+            if avx512() {
+                // SAFETY: the CPU supports AVX-512 F/VL/DQ/BW and FMA (checked just above).
+                unsafe { self.step_encoded_avx512(dt, bias, enc_t, u, extra, current, state, out) };
+                return;
+            }
+            if avx2_fma() {
+                // SAFETY: the CPU supports AVX2 and FMA (checked just above).
                 unsafe { self.step_encoded_avx2(dt, bias, enc_t, u, extra, current, state, out) };
                 return;
             }
@@ -255,11 +408,75 @@ impl NeuronType for Lif {
     }
 }
 
+/// True when the CPU has AVX2 and FMA (cached by the standard library after the first call).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn avx2_fma() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+}
+
+/// True when the CPU has the AVX-512 subsets the LIF kernel is compiled for (and FMA).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+fn avx512() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f")
+        && std::arch::is_x86_feature_detected!("avx512vl")
+        && std::arch::is_x86_feature_detected!("avx512dq")
+        && std::arch::is_x86_feature_detected!("avx512bw")
+        && std::arch::is_x86_feature_detected!("fma")
+}
+
 impl Lif {
-    /// [`Lif::step_encoded_impl`] compiled for AVX2 (same operations, so the same bits: Rust
-    /// never fuses multiply-adds on its own).
+    /// [`Lif::step_impl`] compiled for AVX-512 (same bits, see [`Lif::step_avx2`]).
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+    unsafe fn step_avx512(
+        &self,
+        dt: f64,
+        j: &[f64],
+        state: &mut NeuronState,
+        out: &mut StepOutput,
+    ) {
+        self.step_impl(dt, j, state, out)
+    }
+
+    /// [`Lif::step_encoded_impl`] compiled for AVX-512 (same bits, see [`Lif::step_avx2`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn step_encoded_avx512(
+        &self,
+        dt: f64,
+        bias: &[f64],
+        enc_t: &[f64],
+        u: &[f64],
+        extra: Option<&[f64]>,
+        current: &mut Vec<f64>,
+        state: &mut NeuronState,
+        out: &mut StepOutput,
+    ) {
+        self.step_encoded_impl(dt, bias, enc_t, u, extra, current, state, out)
+    }
+
+    /// [`Lif::step_impl`] compiled for AVX2 + FMA. Same operations, so the same bits: Rust never
+    /// fuses multiply-adds on its own, and the explicit `mul_add`s of [`crate::fastmath`] are
+    /// exactly rounded with or without the instruction.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn step_avx2(&self, dt: f64, j: &[f64], state: &mut NeuronState, out: &mut StepOutput) {
+        self.step_impl(dt, j, state, out)
+    }
+
+    /// The plain step with given currents.
+    #[inline(always)]
+    fn step_impl(&self, dt: f64, j: &[f64], state: &mut NeuronState, out: &mut StepOutput) {
+        let n = j.len();
+        self.consts(dt).run(n, |i| j[i], state, out);
+    }
+
+    /// [`Lif::step_encoded_impl`] compiled for AVX2 + FMA (same bits, see [`Lif::step_avx2`]).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
     #[allow(clippy::too_many_arguments)]
     unsafe fn step_encoded_avx2(
         &self,
@@ -275,9 +492,9 @@ impl Lif {
         self.step_encoded_impl(dt, bias, enc_t, u, extra, current, state, out)
     }
 
-    /// Encode + step in two passes, same arithmetic as `step_one`: a branch-free pass that assumes
-    /// the common case (not refractory, no spike) and flags the rest, then a scalar pass over the
-    /// flagged neurons. Bit-identical to [`NeuronType::step`].
+    /// Encode + step in one pass for up to 4 dimensions, with J formed exactly as [`encode`]
+    /// forms it (`bias + (((0 + e_0 u_0) + e_1 u_1) + …) (+ extra)`), so the result has the same
+    /// bits as [`encode`] followed by [`NeuronType::step`].
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn step_encoded_impl(
@@ -291,87 +508,47 @@ impl Lif {
         state: &mut NeuronState,
         out: &mut StepOutput,
     ) {
-        out.spiked.clear();
-        let k_full = (-dt / self.tau_rc).exp_m1();
+        let c = self.consts(dt);
         match (u.len(), extra) {
-            (1, None) => self.fused::<1>(dt, k_full, bias, enc_t, u, state, out),
-            (2, None) => self.fused::<2>(dt, k_full, bias, enc_t, u, state, out),
-            (3, None) => self.fused::<3>(dt, k_full, bias, enc_t, u, state, out),
-            (4, None) => self.fused::<4>(dt, k_full, bias, enc_t, u, state, out),
+            (0, None) => fused::<0>(&c, bias, enc_t, u, state, out),
+            (1, None) => fused::<1>(&c, bias, enc_t, u, state, out),
+            (2, None) => fused::<2>(&c, bias, enc_t, u, state, out),
+            (3, None) => fused::<3>(&c, bias, enc_t, u, state, out),
+            (4, None) => fused::<4>(&c, bias, enc_t, u, state, out),
             _ => {
                 encode(bias, enc_t, u, extra, current);
-                self.step(dt, current, state, out);
+                let n = current.len();
+                c.run(n, |i| current[i], state, out);
             }
         }
     }
+}
 
-    /// The fused kernel for D dimensions: J = bias + Σ_k e_k u_k (the order of [`encode`]),
-    /// then the common-case update with a flag for refractory/spiking neurons, then
-    /// `step_one` on the flagged ones only.
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn fused<const D: usize>(
-        &self,
-        dt: f64,
-        k_full: f64,
-        bias: &[f64],
-        enc_t: &[f64],
-        u: &[f64],
-        state: &mut NeuronState,
-        out: &mut StepOutput,
-    ) {
-        const CHUNK: usize = 256;
-        let n = bias.len();
-        let min_v = self.min_voltage;
-        let uu: [f64; D] = u.try_into().expect("input of size D");
-        let cols: [&[f64]; D] = std::array::from_fn(|k| &enc_t[k * n..(k + 1) * n]);
-        let mut start = 0;
-        while start < n {
-            let end = (start + CHUNK).min(n);
-            let m = end - start;
-            let mut flags = [0u8; CHUNK];
-            let vs = &mut state.voltage[start..end];
-            let rs = &mut state.refractory_time[start..end];
-            let bs = &bias[start..end];
-            for i in 0..m {
-                let mut acc = 0.0;
-                for k in 0..D {
-                    acc += cols[k][start + i] * uu[k];
-                }
-                let j = bs[i] + acc;
-                let v = vs[i];
-                let r = rs[i];
-                let rn = r - dt;
-                let d = dt - rn; // step_one's Δ = clamp(d, 0, dt)
-                let whole = d >= dt; // integrates the whole step
-                let frozen = d <= 0.0; // fully refractory: Δ = 0, expm1(−0) = −0, v stays
-                let vn = if whole { v - (j - v) * k_full } else { v };
-                // partially refractory steps (0 < Δ < dt) and spikes go through step_one
-                let special = !(whole | frozen) | (vn > 1.0);
-                flags[i] = special as u8;
-                let vc = if vn < min_v { min_v } else { vn };
-                vs[i] = if special { v } else { vc };
-                rs[i] = if special { r } else { rn };
+/// The fused kernel for D dimensions: J = bias + Σ_k e_k u_k in the order of [`encode`].
+#[inline(always)]
+fn fused<const D: usize>(
+    c: &LifStep,
+    bias: &[f64],
+    enc_t: &[f64],
+    u: &[f64],
+    state: &mut NeuronState,
+    out: &mut StepOutput,
+) {
+    let n = bias.len();
+    let uu: [f64; D] = u.try_into().expect("input of size D");
+    let cols: [&[f64]; D] = std::array::from_fn(|k| &enc_t[k * n..(k + 1) * n]);
+    c.run(
+        n,
+        |i| {
+            let mut acc = 0.0;
+            for k in 0..D {
+                acc += cols[k][i] * uu[k];
             }
-            // scan the flags eight at a time; most words are all zero
-            for (w, word) in flags[..m.div_ceil(8) * 8].chunks_exact(8).enumerate() {
-                let mut bits = u64::from_le_bytes(word.try_into().expect("8 flags"));
-                while bits != 0 {
-                    let i = w * 8 + (bits.trailing_zeros() / 8) as usize;
-                    bits &= !(0xffu64 << ((i % 8) * 8));
-                    // recompute J (same operations, same bits) rather than store it for all
-                    let mut acc = 0.0;
-                    for k in 0..D {
-                        acc += cols[k][start + i] * uu[k];
-                    }
-                    if self.step_one(dt, k_full, bs[i] + acc, &mut vs[i], &mut rs[i]) {
-                        out.spiked.push((start + i) as u32);
-                    }
-                }
-            }
-            start = end;
-        }
-    }
+            bias[i] + acc
+        },
+        state,
+        out,
+    );
 }
 
 /// Non-spiking LIF rate neuron (Nengo's `LIFRate`): output = rate(J) in Hz.
@@ -499,6 +676,119 @@ mod tests {
             b.voltage.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
         );
         assert_eq!(a.refractory_time, b.refractory_time);
+    }
+
+    /// The branch-free kernel (in each compiled variant this CPU can run) against `step_one`
+    /// neuron by neuron, bit for bit: partially refractory neurons, spikes, min_voltage clamps,
+    /// and voltages starting above threshold (the polynomial's out-of-range fallback).
+    #[test]
+    fn every_kernel_variant_matches_the_scalar_reference_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let lif = Lif {
+            min_voltage: -0.3,
+            ..Lif::default()
+        };
+        let dt = 0.001;
+        let c = lif.consts(dt);
+        assert!(c.small);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let n = 777; // not a multiple of the block or vector width
+        let v0: Vec<f64> = (0..n)
+            .map(|i| {
+                if i % 97 == 0 {
+                    1.7
+                } else {
+                    rng.random_range(-0.3..1.0)
+                }
+            })
+            .collect();
+        let r0: Vec<f64> = (0..n).map(|_| rng.random_range(-0.001..0.003)).collect();
+        let currents: Vec<Vec<f64>> = (0..300)
+            .map(|_| (0..n).map(|_| rng.random_range(-3.0..40.0)).collect())
+            .collect();
+        // reference: step_one on every neuron
+        let mut reference = NeuronState {
+            voltage: v0.clone(),
+            refractory_time: r0.clone(),
+        };
+        let mut ref_spikes = Vec::new();
+        for j in &currents {
+            let mut s = Vec::new();
+            #[allow(clippy::needless_range_loop)]
+            for i in 0..n {
+                let (v, r) = (&mut reference.voltage[i], &mut reference.refractory_time[i]);
+                if c.step_one(j[i], v, r) {
+                    s.push(i as u32);
+                }
+            }
+            ref_spikes.push(s);
+        }
+        type Variant = fn(&Lif, f64, &[f64], &mut NeuronState, &mut StepOutput);
+        let mut variants: Vec<(&str, Variant)> =
+            vec![("portable", |l, dt, j, st, o| l.step_impl(dt, j, st, o))];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if avx2_fma() {
+                // SAFETY: guarded by the feature check
+                variants.push(("avx2", |l, dt, j, st, o| unsafe {
+                    l.step_avx2(dt, j, st, o)
+                }));
+            }
+            if avx512() {
+                // SAFETY: guarded by the feature check
+                variants.push(("avx512", |l, dt, j, st, o| unsafe {
+                    l.step_avx512(dt, j, st, o)
+                }));
+            }
+        }
+        for (name, f) in variants {
+            let mut st = NeuronState {
+                voltage: v0.clone(),
+                refractory_time: r0.clone(),
+            };
+            let mut out = StepOutput::default();
+            for (k, j) in currents.iter().enumerate() {
+                f(&lif, dt, j, &mut st, &mut out);
+                assert_eq!(out.spiked, ref_spikes[k], "{name}: spikes at step {k}");
+            }
+            let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&st.voltage),
+                bits(&reference.voltage),
+                "{name}: voltage"
+            );
+            assert_eq!(
+                bits(&st.refractory_time),
+                bits(&reference.refractory_time),
+                "{name}: refractory time"
+            );
+        }
+        assert!(ref_spikes.iter().map(Vec::len).sum::<usize>() > 10_000);
+    }
+
+    /// With dt/τ_rc beyond the polynomials' range every neuron takes `step_one` (the C library's
+    /// expm1/log1p), and the spike rate still follows the rate curve.
+    #[test]
+    fn large_dt_over_tau_uses_the_general_path() {
+        let lif = Lif {
+            tau_rc: 0.005,
+            ..Lif::default()
+        };
+        assert!(!lif.consts(0.001).small);
+        let js = [1.5, 3.0, 10.0];
+        let mut st = lif.init_state(vec![0.0; 3]);
+        let mut out = StepOutput::default();
+        let mut counts = [0usize; 3];
+        for _ in 0..20_000 {
+            lif.step(0.001, &js, &mut st, &mut out);
+            for &i in &out.spiked {
+                counts[i as usize] += 1;
+            }
+        }
+        for (k, &j) in js.iter().enumerate() {
+            let measured = counts[k] as f64 / 20.0;
+            assert!((measured - lif.rate(j)).abs() < 0.1 + 0.002 * lif.rate(j));
+        }
     }
 
     #[test]

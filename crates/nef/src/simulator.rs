@@ -162,15 +162,26 @@ struct EnsState {
     state: NeuronState,
     out: StepOutput,
     record_current: bool,
+    /// The distinct decoder columns of every decoded connection and probe from this ensemble
+    /// side by side (row-major `n × dec_width`, rows padded to a multiple of 4; see
+    /// [`merge_decoders`]): one pass over the spikes decodes them all, right after the step.
+    dec_w: Vec<f64>,
+    dec_width: usize,
+    /// This step's decoded values (`dec_width`), already multiplied by the spike height.
+    dec_val: Vec<f64>,
 }
 
 struct ConnState {
+    /// Decoded sources: per output component, (column of the pre ensemble's `dec_val`, factor).
+    dec: Vec<(usize, f64)>,
     value: Vec<f64>,
     filt: Vec<f64>,
     scratch: Vec<f64>,
 }
 
 struct ProbeState {
+    /// Decoded probes: per component, (column of the ensemble's `dec_val`, factor).
+    dec: Vec<(usize, f64)>,
     value: Vec<f64>,
     filt: Vec<f64>,
     scratch: Vec<f64>,
@@ -203,6 +214,70 @@ fn signal_object(s: &Signal, n_ens: usize) -> usize {
     }
 }
 
+/// The decoders of one ensemble's decoded outputs, merged (see [`merge_decoders`]).
+struct MergedDecoders {
+    /// Distinct columns, row-major `n × width`.
+    weights: Vec<f64>,
+    width: usize,
+    /// Per output, per component: (column, factor) with output = factor · decoded column.
+    maps: Vec<Vec<(usize, f64)>>,
+}
+
+/// Most columns compared pairwise when merging (beyond, every column is kept as is).
+const MERGE_MAX_COLUMNS: usize = 64;
+
+/// Puts the decoder columns of all of an ensemble's decoded outputs (`(width, n × width
+/// row-major weights)` each) side by side, keeping only one of columns that are exact scalar
+/// multiples of each other: a column `c` is mapped to an earlier kept column `b` with factor
+/// `a` when `a·b_i == c_i` bit for bit for every neuron (duplicates, scaled identities and
+/// slices of the same function, e.g. a probe, a recurrent connection ×0.5 and a feed-forward
+/// connection of one ensemble). Decoding then costs one pass over the spikes for all outputs
+/// and touches each spiking neuron's row once; the outputs are `a × Σ b_i` instead of
+/// `Σ a·b_i` (a rounding difference only).
+fn merge_decoders(n: usize, parts: &[(usize, &[f64])]) -> MergedDecoders {
+    let total: usize = parts.iter().map(|p| p.0).sum();
+    let column = |p: usize, k: usize| {
+        let (w, weights) = parts[p];
+        (0..n).map(move |i| weights[i * w + k])
+    };
+    let mut kept: Vec<(usize, usize)> = Vec::new(); // (part, column)
+    let mut maps: Vec<Vec<(usize, f64)>> = Vec::with_capacity(parts.len());
+    for (p, &(w, _)) in parts.iter().enumerate() {
+        let mut map = Vec::with_capacity(w);
+        for k in 0..w {
+            let found = if total <= MERGE_MAX_COLUMNS {
+                kept.iter().enumerate().find_map(|(bi, &(bp, bk))| {
+                    let first = column(bp, bk).zip(column(p, k)).find(|(b, _)| *b != 0.0)?;
+                    let a = first.1 / first.0;
+                    column(bp, bk)
+                        .zip(column(p, k))
+                        .all(|(b, c)| a * b == c)
+                        .then_some((bi, a))
+                })
+            } else {
+                None
+            };
+            map.push(found.unwrap_or_else(|| {
+                kept.push((p, k));
+                (kept.len() - 1, 1.0)
+            }));
+        }
+        maps.push(map);
+    }
+    let width = kept.len().div_ceil(4) * 4;
+    let mut weights = vec![0.0; n * width];
+    for (col, &(p, k)) in kept.iter().enumerate() {
+        for (i, x) in column(p, k).enumerate() {
+            weights[i * width + col] = x;
+        }
+    }
+    MergedDecoders {
+        weights,
+        width,
+        maps,
+    }
+}
+
 /// Sums the decoder rows of the spiking neurons (or weights · rates), times the spike height.
 #[inline]
 fn decode(weights: &[f64], width: usize, out: &StepOutput, height: f64, value: &mut [f64]) {
@@ -222,6 +297,13 @@ fn decode(weights: &[f64], width: usize, out: &StepOutput, height: f64, value: &
         2 => sum_rows::<2>(weights, &out.spiked, value),
         3 => sum_rows::<3>(weights, &out.spiked, value),
         4 => sum_rows::<4>(weights, &out.spiked, value),
+        8 => sum_rows::<8>(weights, &out.spiked, value),
+        12 => sum_rows::<12>(weights, &out.spiked, value),
+        16 => sum_rows::<16>(weights, &out.spiked, value),
+        20 => sum_rows::<20>(weights, &out.spiked, value),
+        24 => sum_rows::<24>(weights, &out.spiked, value),
+        28 => sum_rows::<28>(weights, &out.spiked, value),
+        32 => sum_rows::<32>(weights, &out.spiked, value),
         _ => {
             for &i in &out.spiked {
                 let row = &weights[i as usize * width..(i as usize + 1) * width];
@@ -239,15 +321,26 @@ fn decode(weights: &[f64], width: usize, out: &StepOutput, height: f64, value: &
 /// Σ of the decoder rows of the spiking neurons, for a fixed width `W` (the hot case).
 #[inline(always)]
 fn sum_rows<const W: usize>(weights: &[f64], spiked: &[u32], value: &mut [f64]) {
-    let mut acc = [0.0f64; W];
+    // two accumulators (even and odd spikes) halve the chain of dependent additions
+    let mut acc = [[0.0f64; W]; 2];
     let rows = weights.as_chunks::<W>().0;
-    for &i in spiked {
-        let row = &rows[i as usize];
+    let pairs = spiked.as_chunks::<2>();
+    for &[a, b] in pairs.0 {
+        let (ra, rb) = (&rows[a as usize], &rows[b as usize]);
         for k in 0..W {
-            acc[k] += row[k];
+            acc[0][k] += ra[k];
+            acc[1][k] += rb[k];
         }
     }
-    value.copy_from_slice(&acc);
+    for &i in pairs.1 {
+        let row = &rows[i as usize];
+        for k in 0..W {
+            acc[0][k] += row[k];
+        }
+    }
+    for k in 0..W {
+        value[k] = acc[0][k] + acc[1][k];
+    }
 }
 
 /// Dense neuron output (spike heights or rates) of a slice of a population.
@@ -388,11 +481,43 @@ impl Simulator {
                     .any(|p| matches!(p.source, ProbeSource::Current(x) if x == e))
             })
             .collect();
+        // merged decoders: the folded decoders of each decoded connection, then probe
+        let mut parts: Vec<Vec<(usize, &[f64])>> = vec![Vec::new(); m.ensembles.len()];
+        let mut conn_part = vec![None; m.connections.len()];
+        let mut probe_part = vec![None; m.probes.len()];
+        for (ci, c) in m.connections.iter().enumerate() {
+            if let Source::Decoded { ens, weights } = &c.source {
+                conn_part[ci] = Some((*ens, parts[*ens].len()));
+                parts[*ens].push((c.size_out, weights));
+            }
+        }
+        for (pi, p) in m.probes.iter().enumerate() {
+            if let ProbeSource::Decoded { ens, weights } = &p.source {
+                probe_part[pi] = Some((*ens, parts[*ens].len()));
+                parts[*ens].push((p.slice.len(), weights));
+            }
+        }
+        let mut merged: Vec<MergedDecoders> = m
+            .ensembles
+            .iter()
+            .zip(&parts)
+            .map(|(e, parts)| merge_decoders(e.n_neurons, parts))
+            .collect();
+        let mut take_map = |part: Option<(usize, usize)>| match part {
+            Some((e, k)) => std::mem::take(&mut merged[e].maps[k]),
+            None => Vec::new(),
+        };
+        let conn_dec: Vec<_> = conn_part.iter().map(|&p| take_map(p)).collect();
+        let probe_dec: Vec<_> = probe_part.iter().map(|&p| take_map(p)).collect();
         self.ens = m
             .ensembles
             .iter()
             .zip(record_current)
-            .map(|(e, rc)| EnsState {
+            .zip(merged)
+            .map(|((e, rc), md)| EnsState {
+                dec_w: md.weights,
+                dec_width: md.width,
+                dec_val: vec![0.0; md.width],
                 enc_t: crate::neurons::transpose_encoders(
                     &e.scaled_encoders,
                     e.n_neurons,
@@ -426,7 +551,9 @@ impl Simulator {
         self.conns = m
             .connections
             .iter()
-            .map(|c| ConnState {
+            .zip(conn_dec)
+            .map(|(c, dec)| ConnState {
+                dec,
                 value: vec![0.0; c.size_out],
                 filt: vec![0.0; c.size_out],
                 scratch: Vec::new(),
@@ -435,9 +562,11 @@ impl Simulator {
         self.probes = m
             .probes
             .iter()
-            .map(|p| {
+            .zip(probe_dec)
+            .map(|(p, dec)| {
                 let w = p.slice.len();
                 ProbeState {
+                    dec,
                     value: vec![0.0; w],
                     filt: vec![0.0; w],
                     scratch: Vec::new(),
@@ -642,6 +771,10 @@ impl Simulator {
                             &mut st.out,
                         );
                     }
+                    if st.dec_width > 0 {
+                        let h = t.amplitude() / dt;
+                        decode(&st.dec_w, st.dec_width, &st.out, h, &mut st.dec_val);
+                    }
                 }
             };
             if !ens_ids.is_empty() {
@@ -706,16 +839,11 @@ impl Simulator {
         for (pi, p) in model.probes.iter().enumerate() {
             let ps = &mut self.probes[pi];
             match &p.source {
-                ProbeSource::Decoded { ens, weights } => {
-                    let e = &model.ensembles[*ens];
-                    let h = e.neuron.as_ref().map_or(0.0, |t| t.amplitude()) / dt;
-                    decode(
-                        weights,
-                        ps.value.len(),
-                        &self.ens[*ens].out,
-                        h,
-                        &mut ps.value,
-                    );
+                ProbeSource::Decoded { ens, .. } => {
+                    let dv = &self.ens[*ens].dec_val;
+                    for (v, &(col, a)) in ps.value.iter_mut().zip(&ps.dec) {
+                        *v = a * dv[col];
+                    }
                 }
                 ProbeSource::Signal(s) => {
                     read_signal(
@@ -812,13 +940,11 @@ fn compute_value(
 ) -> Result<(), String> {
     let c = &model.connections[ci];
     match &c.source {
-        Source::Decoded { ens: e, weights } => {
-            let h = model.ensembles[*e]
-                .neuron
-                .as_ref()
-                .map_or(0.0, |t| t.amplitude())
-                / model.dt;
-            decode(weights, c.size_out, &ens[*e].out, h, &mut cs.value);
+        Source::Decoded { ens: e, .. } => {
+            let dv = &ens[*e].dec_val;
+            for (v, &(col, a)) in cs.value.iter_mut().zip(&cs.dec) {
+                *v = a * dv[col];
+            }
         }
         Source::Value {
             signal,
