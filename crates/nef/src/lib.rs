@@ -31,6 +31,7 @@ pub use dists::Dist;
 pub use error::{BuildError, SimError};
 pub use network::*;
 pub use neurons::{Lif, LifRate, NeuronState, NeuronType, StepOutput};
+pub use rayon::ThreadPool;
 pub use simulator::{
-    cpu_backend, Backend, BackendFactory, ProbeData, SimCounters, SimOptions, Simulator,
+    cpu_backend, in_pool, Backend, BackendFactory, ProbeData, SimCounters, SimOptions, Simulator,
 };

@@ -226,28 +226,27 @@ impl LifStep {
     }
 
     /// One block of at most [`BLOCK`] neurons, branch-free so the compiler vectorises it: every
-    /// neuron takes every path (whole step, frozen, partial step with the `expm1` polynomial,
-    /// spike with the `log1p` polynomial) and selects its own. Requires `self.small`. The rare
-    /// spike whose `log1p` argument lies outside the polynomial's range (only possible when a
-    /// voltage starts above threshold) is left untouched and flagged 2, for
-    /// [`LifStep::step_one`]; spikes are flagged 1. Same bits as `step_one` on every neuron.
+    /// neuron takes every path (whole step, frozen, partial step with the `expm1` polynomial)
+    /// and selects its own. Requires `self.small`. A spiking neuron is flagged 1 and left with
+    /// its pre-reset voltage, its current in `js`, for [`LifStep::finish_spike`]; its
+    /// refractory time is overwritten there.
     #[inline(always)]
     fn block(
         &self,
         j_at: impl Fn(usize) -> f64,
         vs: &mut [f64],
         rs: &mut [f64],
+        js: &mut [f64; BLOCK],
         flags: &mut [u8; BLOCK],
     ) {
-        use crate::fastmath::{expm1_small, log1p_small, SMALL_ARG_MAX};
+        use crate::fastmath::expm1_small;
         let m = vs.len().min(rs.len()).min(BLOCK);
         let (vs, rs) = (&mut vs[..m], &mut rs[..m]);
         let dt = self.dt;
         for i in 0..m {
             let j = j_at(i);
             let v = vs[i];
-            let r = rs[i];
-            let rn = r - dt;
+            let rn = rs[i] - dt;
             let d = dt - rn; // step_one's Δ = clamp(d, 0, dt)
             let whole = d >= dt;
             let frozen = d <= 0.0;
@@ -261,27 +260,30 @@ impl LifStep {
             };
             let vv = v - (j - v) * em1;
             let spike = vv > 1.0;
-            let y = -(vv - 1.0) / (j - 1.0);
-            let in_range = (-SMALL_ARG_MAX..=0.0).contains(&y);
-            let t_spike = dt + self.tau_rc * log1p_small(y);
-            let fallback = spike & !in_range;
-            let v_new = if spike {
-                0.0
-            } else if vv < self.min_voltage {
+            flags[i] = spike as u8;
+            js[i] = j;
+            vs[i] = if !spike && vv < self.min_voltage {
                 self.min_voltage
             } else {
                 vv
             };
-            let r_new = if spike { self.tau_ref + t_spike } else { rn };
-            flags[i] = spike as u8 | ((fallback as u8) << 1);
-            vs[i] = if fallback { v } else { v_new };
-            rs[i] = if fallback { r } else { r_new };
+            rs[i] = rn;
         }
     }
 
-    /// Steps `n` neurons whose input current is `j_at(i)`: [`LifStep::block`] per block, then
-    /// the flagged neurons (spike indices into `out.spiked`, out-of-range ones through
-    /// `step_one`). Without `self.small`, `step_one` on every neuron.
+    /// The spike half of [`LifStep::step_one`] for a neuron left by [`LifStep::block`] with its
+    /// pre-reset voltage `v` and current `j`: spike time, refractory time, reset.
+    #[inline(always)]
+    fn finish_spike(&self, j: f64, v: &mut f64, r: &mut f64) {
+        let t_spike = self.dt + self.tau_rc * crate::fastmath::log1p(-(*v - 1.0) / (j - 1.0));
+        *r = self.tau_ref + t_spike;
+        *v = 0.0;
+    }
+
+    /// Steps `n` neurons whose input current is `j_at(i)`: [`LifStep::block`] per block, a
+    /// branch-free compaction of its spikes, then [`LifStep::finish_spike`] on each (scalar:
+    /// only ~1 neuron in 8 spikes per step, so the division and `log1p` are not paid by all).
+    /// Without `self.small`, `step_one` on every neuron.
     #[inline(always)]
     fn run(
         &self,
@@ -301,31 +303,23 @@ impl LifStep {
             return;
         }
         let mut flags = [0u8; BLOCK];
+        let mut js = [0.0f64; BLOCK];
         let mut idx = [0u32; BLOCK];
         for (b, (vb, rb)) in vs.chunks_mut(BLOCK).zip(rs.chunks_mut(BLOCK)).enumerate() {
             let start = b * BLOCK;
             let m = vb.len();
-            self.block(|i| j_at(start + i), vb, rb, &mut flags);
-            // branch-free compaction of the flagged neurons (spikes are too frequent and too
-            // irregular for a predicted branch per neuron)
+            self.block(|i| j_at(start + i), vb, rb, &mut js, &mut flags);
+            // branch-free compaction (spikes are too frequent and irregular for a predicted
+            // branch per neuron)
             let mut count = 0;
-            let mut any_fallback = 0u8;
             for (i, &f) in flags[..m].iter().enumerate() {
-                idx[count] = (start + i) as u32;
-                count += (f != 0) as usize;
-                any_fallback |= f;
+                idx[count] = i as u32;
+                count += f as usize;
             }
-            if any_fallback & 2 == 0 {
-                out.spiked.extend_from_slice(&idx[..count]);
-                continue;
-            }
-            for &g in &idx[..count] {
-                let i = g as usize - start;
-                let spiked =
-                    flags[i] & 2 == 0 || self.step_one(j_at(g as usize), &mut vb[i], &mut rb[i]);
-                if spiked {
-                    out.spiked.push(g);
-                }
+            for &i in &idx[..count] {
+                let i = i as usize;
+                self.finish_spike(js[i], &mut vb[i], &mut rb[i]);
+                out.spiked.push((start + i) as u32);
             }
         }
     }

@@ -89,6 +89,22 @@ pub trait Backend: Send {
     fn report(&self) -> Vec<(String, f64)> {
         Vec::new()
     }
+    /// The worker threads the backend runs its steps on, if it has its own. A caller that steps
+    /// one step at a time and does other work in between (a closed loop) should run its whole
+    /// loop inside it (see [`in_pool`]): each step then starts on a worker directly instead of
+    /// handing off to the pool and waking a worker (tens of µs on a busy machine).
+    fn worker_pool(&self) -> Option<Arc<rayon::ThreadPool>> {
+        None
+    }
+}
+
+/// Runs `f` on a worker of `pool` (the calling thread waits), or right here without a pool.
+/// Nested steps of a simulator that owns `pool` then run without a thread hand-off.
+pub fn in_pool<R: Send>(pool: Option<&rayon::ThreadPool>, f: impl FnOnce() -> R + Send) -> R {
+    match pool {
+        Some(p) => p.install(f),
+        None => f(),
+    }
 }
 
 /// Builds a backend for a network: (network, dt in s, seed) → backend. Lets crates that know
@@ -107,6 +123,9 @@ pub fn cpu_backend(opts: SimOptions) -> BackendFactory {
 impl Backend for Simulator {
     fn name(&self) -> &str {
         "cpu"
+    }
+    fn worker_pool(&self) -> Option<Arc<rayon::ThreadPool>> {
+        self.pool.clone()
     }
     fn dt(&self) -> f64 {
         Simulator::dt(self)
@@ -191,7 +210,7 @@ struct ProbeState {
 /// Runs a built [`Model`] step by step.
 pub struct Simulator {
     model: Arc<Model>,
-    pool: Option<rayon::ThreadPool>,
+    pool: Option<Arc<rayon::ThreadPool>>,
     n_steps: u64,
     ens: Vec<EnsState>,
     node_in: Vec<Vec<f64>>,
@@ -202,6 +221,8 @@ pub struct Simulator {
     plan: Vec<(Vec<usize>, Vec<usize>, Vec<usize>)>,
     ens_level: Vec<usize>,
     filtered: Vec<usize>,
+    /// Rough cost of the filtered-connection updates of one step (values + 64 per function).
+    filtered_work: usize,
     parallel: bool,
     counters: SimCounters,
     fanout: Vec<u64>,
@@ -277,6 +298,10 @@ fn merge_decoders(n: usize, parts: &[(usize, &[f64])]) -> MergedDecoders {
         maps,
     }
 }
+
+/// Below this much filtered-connection work per step (see `Simulator::filtered_work`) the
+/// updates run on one thread: a parallel region costs more than a few hundred small updates.
+const PAR_FILTER_WORK: usize = 8192;
 
 /// Sums the decoder rows of the spiking neurons (or weights · rates), times the spike height.
 #[inline]
@@ -391,7 +416,7 @@ impl Simulator {
         Ok(Self::assemble(model, pool))
     }
 
-    fn make_pool(threads: Option<usize>) -> Result<Option<rayon::ThreadPool>, BuildError> {
+    fn make_pool(threads: Option<usize>) -> Result<Option<Arc<rayon::ThreadPool>>, BuildError> {
         match threads {
             Some(0) => Err(BuildError::InvalidParameter {
                 object: "simulator".into(),
@@ -403,7 +428,7 @@ impl Simulator {
             t => rayon::ThreadPoolBuilder::new()
                 .num_threads(t.unwrap_or(0))
                 .build()
-                .map(Some)
+                .map(|p| Some(Arc::new(p)))
                 .map_err(|e| BuildError::InvalidParameter {
                     object: "simulator".into(),
                     field: "threads".into(),
@@ -413,7 +438,7 @@ impl Simulator {
         }
     }
 
-    fn assemble(model: Arc<Model>, pool: Option<rayon::ThreadPool>) -> Self {
+    fn assemble(model: Arc<Model>, pool: Option<Arc<rayon::ThreadPool>>) -> Self {
         let n_ens = model.ensembles.len();
         let mut obj_level = vec![0usize; n_ens + model.nodes.len()];
         for (l, objs) in model.levels.iter().enumerate() {
@@ -451,6 +476,20 @@ impl Simulator {
             }
         }
         let parallel = pool.is_some() && model.n_neurons() >= 2000 && n_ens > 1;
+        let filtered_work = filtered
+            .iter()
+            .map(|&ci| {
+                let c = &model.connections[ci];
+                let f = matches!(
+                    &c.source,
+                    Source::Value {
+                        function: Some(_),
+                        ..
+                    }
+                );
+                c.size_out + if f { 64 } else { 0 }
+            })
+            .sum();
         let mut sim = Simulator {
             ens: Vec::new(),
             node_in: Vec::new(),
@@ -460,6 +499,7 @@ impl Simulator {
             plan,
             ens_level: (0..n_ens).map(|e| obj_level[e]).collect(),
             filtered,
+            filtered_work,
             parallel,
             counters: SimCounters::default(),
             fanout,
@@ -664,12 +704,9 @@ impl Simulator {
 
     /// Runs `steps` steps.
     pub fn run_steps(&mut self, steps: u64) -> Result<(), SimError> {
-        match self.pool.take() {
-            Some(pool) => {
-                let r = pool.install(|| (0..steps).try_for_each(|_| self.step_inner()));
-                self.pool = Some(pool);
-                r
-            }
+        // on one of the pool's own workers (see `in_pool`) install runs the steps in place
+        match self.pool.clone() {
+            Some(pool) => pool.install(|| (0..steps).try_for_each(|_| self.step_inner())),
             None => (0..steps).try_for_each(|_| self.step_inner()),
         }
     }
@@ -813,7 +850,6 @@ impl Simulator {
         {
             let ens = &self.ens;
             let node_out = &self.node_out;
-            let filtered = &self.filtered;
             let update = |(ci, cs): (usize, &mut ConnState)| -> Result<(), SimError> {
                 let c = &model.connections[ci];
                 let Some(a) = c.filter_a else { return Ok(()) };
@@ -824,7 +860,7 @@ impl Simulator {
                 }
                 Ok(())
             };
-            if self.parallel && filtered.len() > 8 {
+            if self.parallel && self.filtered_work > PAR_FILTER_WORK {
                 self.conns
                     .par_iter_mut()
                     .enumerate()
