@@ -350,7 +350,19 @@ fn sum_rows<const W: usize>(weights: &[f64], spiked: &[u32], value: &mut [f64]) 
     let mut acc = [[0.0f64; W]; 2];
     let rows = weights.as_chunks::<W>().0;
     let pairs = spiked.as_chunks::<2>();
-    for &[a, b] in pairs.0 {
+    const AHEAD: usize = 16;
+    for (k, &[a, b]) in pairs.0.iter().enumerate() {
+        // the rows are scattered over a matrix that is usually out of cache: ask for the rows
+        // of the spikes a little ahead so their loads overlap
+        #[cfg(target_arch = "x86_64")]
+        if let Some(&[pa, pb]) = pairs.0.get(k + AHEAD / 2) {
+            use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+            // SAFETY: prefetching is a hint; the addresses are inside `rows`
+            unsafe {
+                _mm_prefetch::<_MM_HINT_T0>(rows[pa as usize].as_ptr().cast());
+                _mm_prefetch::<_MM_HINT_T0>(rows[pb as usize].as_ptr().cast());
+            }
+        }
         let (ra, rb) = (&rows[a as usize], &rows[b as usize]);
         for k in 0..W {
             acc[0][k] += ra[k];
