@@ -285,7 +285,7 @@ impl LifStep {
     /// only ~1 neuron in 8 spikes per step, so the division and `log1p` are not paid by all).
     /// Without `self.small`, `step_one` on every neuron.
     #[inline(always)]
-    fn run(
+    fn run<C: Compact>(
         &self,
         n: usize,
         j_at: impl Fn(usize) -> f64,
@@ -304,18 +304,12 @@ impl LifStep {
         }
         let mut flags = [0u8; BLOCK];
         let mut js = [0.0f64; BLOCK];
-        let mut idx = [0u32; BLOCK];
+        let mut idx = [0u32; IDX_LEN];
         for (b, (vb, rb)) in vs.chunks_mut(BLOCK).zip(rs.chunks_mut(BLOCK)).enumerate() {
             let start = b * BLOCK;
             let m = vb.len();
             self.block(|i| j_at(start + i), vb, rb, &mut js, &mut flags);
-            // branch-free compaction (spikes are too frequent and irregular for a predicted
-            // branch per neuron)
-            let mut count = 0;
-            for (i, &f) in flags[..m].iter().enumerate() {
-                idx[count] = i as u32;
-                count += f as usize;
-            }
+            let count = C::compact(&flags[..m], &mut idx);
             for &i in &idx[..count] {
                 let i = i as usize;
                 self.finish_spike(js[i], &mut vb[i], &mut rb[i]);
@@ -323,6 +317,73 @@ impl LifStep {
             }
         }
     }
+}
+
+/// Length of the spike-index buffer of a block: [`BLOCK`] plus room for one full vector store.
+const IDX_LEN: usize = BLOCK + 16;
+
+/// Compaction of a block's spike flags (bytes 0/1) into the ascending indices of the set ones;
+/// returns their number. Branch-free: spikes are too frequent and irregular for a predicted
+/// branch per neuron.
+trait Compact {
+    fn compact(flags: &[u8], idx: &mut [u32; IDX_LEN]) -> usize;
+}
+
+/// Portable compaction: always store, advance by the flag.
+struct PortableCompact;
+
+impl Compact for PortableCompact {
+    #[inline(always)]
+    fn compact(flags: &[u8], idx: &mut [u32; IDX_LEN]) -> usize {
+        let mut count = 0;
+        for (i, &f) in flags.iter().take(BLOCK).enumerate() {
+            idx[count] = i as u32;
+            count += (f != 0) as usize;
+        }
+        count
+    }
+}
+
+/// AVX-512 compaction: 16 flags → mask → `vpcompressd` of the lane indices.
+#[cfg(target_arch = "x86_64")]
+struct Avx512Compact;
+
+#[cfg(target_arch = "x86_64")]
+impl Compact for Avx512Compact {
+    #[inline(always)]
+    fn compact(flags: &[u8], idx: &mut [u32; IDX_LEN]) -> usize {
+        // SAFETY: only the AVX-512 kernel variants use this type, and they are selected after
+        // `avx512()` confirmed the CPU features.
+        unsafe { compact_avx512(flags, idx) }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512bw,avx512vl")]
+unsafe fn compact_avx512(flags: &[u8], idx: &mut [u32; IDX_LEN]) -> usize {
+    use std::arch::x86_64::*;
+    let m = flags.len().min(BLOCK);
+    let mut count = 0;
+    let mut base = 0;
+    let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    while base + 16 <= m {
+        // SAFETY: base + 16 <= m <= flags.len(); count <= base <= BLOCK - 16, so the 16-lane
+        // store ends inside idx (IDX_LEN = BLOCK + 16).
+        unsafe {
+            let f = _mm_loadu_si128(flags.as_ptr().add(base).cast());
+            let mask = _mm_test_epi8_mask(f, f);
+            let ids = _mm512_add_epi32(iota, _mm512_set1_epi32(base as i32));
+            let packed = _mm512_maskz_compress_epi32(mask, ids);
+            _mm512_storeu_si512(idx.as_mut_ptr().add(count).cast(), packed);
+            count += mask.count_ones() as usize;
+        }
+        base += 16;
+    }
+    for (i, &f) in flags.iter().enumerate().take(m).skip(base) {
+        idx[count] = i as u32;
+        count += (f != 0) as usize;
+    }
+    count
 }
 
 /// Neurons per block of the branch-free LIF kernel (its flags live on the stack).
@@ -367,7 +428,7 @@ impl NeuronType for Lif {
                 return;
             }
         }
-        self.step_impl(dt, j, state, out);
+        self.step_impl::<PortableCompact>(dt, j, state, out);
     }
     fn rates_in_place(&self, j: &mut [f64]) {
         for x in j.iter_mut() {
@@ -398,7 +459,7 @@ impl NeuronType for Lif {
                 return;
             }
         }
-        self.step_encoded_impl(dt, bias, enc_t, u, extra, current, state, out);
+        self.step_encoded_impl::<PortableCompact>(dt, bias, enc_t, u, extra, current, state, out);
     }
 }
 
@@ -431,7 +492,7 @@ impl Lif {
         state: &mut NeuronState,
         out: &mut StepOutput,
     ) {
-        self.step_impl(dt, j, state, out)
+        self.step_impl::<Avx512Compact>(dt, j, state, out)
     }
 
     /// [`Lif::step_encoded_impl`] compiled for AVX-512 (same bits, see [`Lif::step_avx2`]).
@@ -449,7 +510,7 @@ impl Lif {
         state: &mut NeuronState,
         out: &mut StepOutput,
     ) {
-        self.step_encoded_impl(dt, bias, enc_t, u, extra, current, state, out)
+        self.step_encoded_impl::<Avx512Compact>(dt, bias, enc_t, u, extra, current, state, out)
     }
 
     /// [`Lif::step_impl`] compiled for AVX2 + FMA. Same operations, so the same bits: Rust never
@@ -458,14 +519,20 @@ impl Lif {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn step_avx2(&self, dt: f64, j: &[f64], state: &mut NeuronState, out: &mut StepOutput) {
-        self.step_impl(dt, j, state, out)
+        self.step_impl::<PortableCompact>(dt, j, state, out)
     }
 
     /// The plain step with given currents.
     #[inline(always)]
-    fn step_impl(&self, dt: f64, j: &[f64], state: &mut NeuronState, out: &mut StepOutput) {
+    fn step_impl<C: Compact>(
+        &self,
+        dt: f64,
+        j: &[f64],
+        state: &mut NeuronState,
+        out: &mut StepOutput,
+    ) {
         let n = j.len();
-        self.consts(dt).run(n, |i| j[i], state, out);
+        self.consts(dt).run::<C>(n, |i| j[i], state, out);
     }
 
     /// [`Lif::step_encoded_impl`] compiled for AVX2 + FMA (same bits, see [`Lif::step_avx2`]).
@@ -483,7 +550,7 @@ impl Lif {
         state: &mut NeuronState,
         out: &mut StepOutput,
     ) {
-        self.step_encoded_impl(dt, bias, enc_t, u, extra, current, state, out)
+        self.step_encoded_impl::<PortableCompact>(dt, bias, enc_t, u, extra, current, state, out)
     }
 
     /// Encode + step in one pass for up to 4 dimensions, with J formed exactly as [`encode`]
@@ -491,7 +558,7 @@ impl Lif {
     /// bits as [`encode`] followed by [`NeuronType::step`].
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn step_encoded_impl(
+    fn step_encoded_impl<C: Compact>(
         &self,
         dt: f64,
         bias: &[f64],
@@ -504,15 +571,15 @@ impl Lif {
     ) {
         let c = self.consts(dt);
         match (u.len(), extra) {
-            (0, None) => fused::<0>(&c, bias, enc_t, u, state, out),
-            (1, None) => fused::<1>(&c, bias, enc_t, u, state, out),
-            (2, None) => fused::<2>(&c, bias, enc_t, u, state, out),
-            (3, None) => fused::<3>(&c, bias, enc_t, u, state, out),
-            (4, None) => fused::<4>(&c, bias, enc_t, u, state, out),
+            (0, None) => fused::<C, 0>(&c, bias, enc_t, u, state, out),
+            (1, None) => fused::<C, 1>(&c, bias, enc_t, u, state, out),
+            (2, None) => fused::<C, 2>(&c, bias, enc_t, u, state, out),
+            (3, None) => fused::<C, 3>(&c, bias, enc_t, u, state, out),
+            (4, None) => fused::<C, 4>(&c, bias, enc_t, u, state, out),
             _ => {
                 encode(bias, enc_t, u, extra, current);
                 let n = current.len();
-                c.run(n, |i| current[i], state, out);
+                c.run::<C>(n, |i| current[i], state, out);
             }
         }
     }
@@ -520,7 +587,7 @@ impl Lif {
 
 /// The fused kernel for D dimensions: J = bias + Σ_k e_k u_k in the order of [`encode`].
 #[inline(always)]
-fn fused<const D: usize>(
+fn fused<C: Compact, const D: usize>(
     c: &LifStep,
     bias: &[f64],
     enc_t: &[f64],
@@ -531,7 +598,7 @@ fn fused<const D: usize>(
     let n = bias.len();
     let uu: [f64; D] = u.try_into().expect("input of size D");
     let cols: [&[f64]; D] = std::array::from_fn(|k| &enc_t[k * n..(k + 1) * n]);
-    c.run(
+    c.run::<C>(
         n,
         |i| {
             let mut acc = 0.0;
@@ -719,7 +786,7 @@ mod tests {
         }
         type Variant = fn(&Lif, f64, &[f64], &mut NeuronState, &mut StepOutput);
         let mut variants: Vec<(&str, Variant)> =
-            vec![("portable", |l, dt, j, st, o| l.step_impl(dt, j, st, o))];
+            vec![("portable", |l, dt, j, st, o| l.step_impl::<PortableCompact>(dt, j, st, o))];
         #[cfg(target_arch = "x86_64")]
         {
             if avx2_fma() {
