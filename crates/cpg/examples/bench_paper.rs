@@ -100,10 +100,7 @@ fn real_main(args: &Args) -> Result<(), String> {
     let build_s = t_build.elapsed().as_secs_f64();
     let stats = model.build_stats().cloned().unwrap_or_default();
     let t_run = std::time::Instant::now();
-    // step on one of the backend's workers (no thread hand-off per step, as in the app)
-    let pool = model.worker_pool();
-    let trace = nef::in_pool(pool.as_deref(), || run(&mut model, &inputs, args.seconds))
-        .map_err(|e| e.to_string())?;
+    let trace = run(&mut model, &inputs, args.seconds).map_err(|e| e.to_string())?;
     let run_s = t_run.elapsed().as_secs_f64();
     let steps = trace.len();
     let counters = model.counters();

@@ -203,12 +203,6 @@ impl SpikingCpg {
         self.backend.counters()
     }
 
-    /// The backend's worker threads, if it has its own: run a step-by-step loop inside them
-    /// with [`nef::in_pool`] to save a thread hand-off per step.
-    pub fn worker_pool(&self) -> Option<std::sync::Arc<nef::ThreadPool>> {
-        self.backend.worker_pool()
-    }
-
     /// The backend.
     pub fn backend(&self) -> &dyn Backend {
         self.backend.as_ref()

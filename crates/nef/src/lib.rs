@@ -25,13 +25,13 @@ pub mod fastmath;
 pub mod network;
 pub mod neurons;
 pub mod simulator;
+mod team;
 
 pub use builder::{build, BuildOptions, BuildStats, CachePolicy, Model};
 pub use dists::Dist;
 pub use error::{BuildError, SimError};
 pub use network::*;
 pub use neurons::{Lif, LifRate, NeuronState, NeuronType, StepOutput};
-pub use rayon::ThreadPool;
 pub use simulator::{
-    cpu_backend, in_pool, Backend, BackendFactory, ProbeData, SimCounters, SimOptions, Simulator,
+    cpu_backend, Backend, BackendFactory, ProbeData, SimCounters, SimOptions, Simulator,
 };

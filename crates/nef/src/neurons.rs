@@ -785,8 +785,9 @@ mod tests {
             ref_spikes.push(s);
         }
         type Variant = fn(&Lif, f64, &[f64], &mut NeuronState, &mut StepOutput);
-        let mut variants: Vec<(&str, Variant)> =
-            vec![("portable", |l, dt, j, st, o| l.step_impl::<PortableCompact>(dt, j, st, o))];
+        let mut variants: Vec<(&str, Variant)> = vec![("portable", |l, dt, j, st, o| {
+            l.step_impl::<PortableCompact>(dt, j, st, o)
+        })];
         #[cfg(target_arch = "x86_64")]
         {
             if avx2_fma() {

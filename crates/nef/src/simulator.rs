@@ -19,7 +19,6 @@ use crate::builder::{
 use crate::error::{BuildError, SimError};
 use crate::network::{Network, NodeId, NodeOutput, ProbeId};
 use crate::neurons::{NeuronState, StepOutput};
-use rayon::prelude::*;
 use std::sync::Arc;
 
 /// Options of a simulator.
@@ -89,22 +88,6 @@ pub trait Backend: Send {
     fn report(&self) -> Vec<(String, f64)> {
         Vec::new()
     }
-    /// The worker threads the backend runs its steps on, if it has its own. A caller that steps
-    /// one step at a time and does other work in between (a closed loop) should run its whole
-    /// loop inside it (see [`in_pool`]): each step then starts on a worker directly instead of
-    /// handing off to the pool and waking a worker (tens of µs on a busy machine).
-    fn worker_pool(&self) -> Option<Arc<rayon::ThreadPool>> {
-        None
-    }
-}
-
-/// Runs `f` on a worker of `pool` (the calling thread waits), or right here without a pool.
-/// Nested steps of a simulator that owns `pool` then run without a thread hand-off.
-pub fn in_pool<R: Send>(pool: Option<&rayon::ThreadPool>, f: impl FnOnce() -> R + Send) -> R {
-    match pool {
-        Some(p) => p.install(f),
-        None => f(),
-    }
 }
 
 /// Builds a backend for a network: (network, dt in s, seed) → backend. Lets crates that know
@@ -123,9 +106,6 @@ pub fn cpu_backend(opts: SimOptions) -> BackendFactory {
 impl Backend for Simulator {
     fn name(&self) -> &str {
         "cpu"
-    }
-    fn worker_pool(&self) -> Option<Arc<rayon::ThreadPool>> {
-        self.pool.clone()
     }
     fn dt(&self) -> f64 {
         Simulator::dt(self)
@@ -210,7 +190,8 @@ struct ProbeState {
 /// Runs a built [`Model`] step by step.
 pub struct Simulator {
     model: Arc<Model>,
-    pool: Option<Arc<rayon::ThreadPool>>,
+    /// The threads of the per-step parallel loops (helpers + the calling thread).
+    team: crate::team::Team,
     n_steps: u64,
     ens: Vec<EnsState>,
     node_in: Vec<Vec<f64>>,
@@ -396,6 +377,15 @@ fn neuron_vector(out: &StepOutput, height: f64, range: std::ops::Range<usize>, d
     }
 }
 
+fn zero_threads() -> BuildError {
+    BuildError::InvalidParameter {
+        object: "simulator".into(),
+        field: "threads".into(),
+        value: "0".into(),
+        allowed: ">= 1".into(),
+    }
+}
+
 impl Simulator {
     /// Builds `net` with time step `dt` (s) and master `seed`, default options (all threads,
     /// decoder cache from the environment).
@@ -419,23 +409,17 @@ impl Simulator {
                 Err(_) => build(net, dt, seed, &opts.build)?,
             },
         };
-        Ok(Self::assemble(Arc::new(model), pool))
+        Self::assemble(Arc::new(model), opts.threads)
     }
 
     /// A simulator of an already built model.
     pub fn from_model(model: Arc<Model>, threads: Option<usize>) -> Result<Self, BuildError> {
-        let pool = Self::make_pool(threads)?;
-        Ok(Self::assemble(model, pool))
+        Self::assemble(model, threads)
     }
 
     fn make_pool(threads: Option<usize>) -> Result<Option<Arc<rayon::ThreadPool>>, BuildError> {
         match threads {
-            Some(0) => Err(BuildError::InvalidParameter {
-                object: "simulator".into(),
-                field: "threads".into(),
-                value: "0".into(),
-                allowed: ">= 1".into(),
-            }),
+            Some(0) => Err(zero_threads()),
             Some(1) => Ok(None),
             t => rayon::ThreadPoolBuilder::new()
                 .num_threads(t.unwrap_or(0))
@@ -450,8 +434,22 @@ impl Simulator {
         }
     }
 
-    fn assemble(model: Arc<Model>, pool: Option<Arc<rayon::ThreadPool>>) -> Self {
+    fn assemble(model: Arc<Model>, threads: Option<usize>) -> Result<Self, BuildError> {
+        if threads == Some(0) {
+            return Err(zero_threads());
+        }
+        let threads =
+            threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
         let n_ens = model.ensembles.len();
+        // small models step on the calling thread alone: no helper threads are started
+        let parallel = threads > 1 && model.n_neurons() >= 2000 && n_ens > 1;
+        let helpers = if parallel { threads - 1 } else { 0 };
+        let team = crate::team::Team::new(helpers).map_err(|e| BuildError::InvalidParameter {
+            object: "simulator".into(),
+            field: "threads".into(),
+            value: threads.to_string(),
+            allowed: format!("a number of threads that can be started ({e})"),
+        })?;
         let mut obj_level = vec![0usize; n_ens + model.nodes.len()];
         for (l, objs) in model.levels.iter().enumerate() {
             for &o in objs {
@@ -487,7 +485,6 @@ impl Simulator {
                 plan[obj_level[pre_obj]].2.push(ci);
             }
         }
-        let parallel = pool.is_some() && model.n_neurons() >= 2000 && n_ens > 1;
         let filtered_work = filtered
             .iter()
             .map(|&ci| {
@@ -516,11 +513,11 @@ impl Simulator {
             counters: SimCounters::default(),
             fanout,
             n_steps: 0,
-            pool,
+            team,
             model,
         };
         sim.reset();
-        sim
+        Ok(sim)
     }
 
     /// Resets time, neuron state (initial voltages), filters, external inputs and probe data.
@@ -716,11 +713,7 @@ impl Simulator {
 
     /// Runs `steps` steps.
     pub fn run_steps(&mut self, steps: u64) -> Result<(), SimError> {
-        // on one of the pool's own workers (see `in_pool`) install runs the steps in place
-        match self.pool.clone() {
-            Some(pool) => pool.install(|| (0..steps).try_for_each(|_| self.step_inner())),
-            None => (0..steps).try_for_each(|_| self.step_inner()),
-        }
+        (0..steps).try_for_each(|_| self.step_inner())
     }
 
     /// Runs one step.
@@ -829,12 +822,14 @@ impl Simulator {
             if !ens_ids.is_empty() {
                 let ens_level = &self.ens_level;
                 if self.parallel && ens_ids.len() > 1 {
-                    self.ens
-                        .par_iter_mut()
-                        .enumerate()
-                        .with_max_len(1)
-                        .filter(|(i, _)| ens_level[*i] == level)
-                        .for_each(step_ens);
+                    let ens = crate::team::SharedMut(self.ens.as_mut_ptr());
+                    self.team.run(ens_ids.len(), &|k| {
+                        let i = ens_ids[k];
+                        // SAFETY: `ens_ids` are distinct indices into `self.ens`, and the team
+                        // hands each k to one thread; `self.ens` outlives the loop.
+                        let st = unsafe { &mut *ens.at(i) };
+                        step_ens((i, st));
+                    });
                 } else {
                     self.ens
                         .iter_mut()
@@ -873,11 +868,24 @@ impl Simulator {
                 Ok(())
             };
             if self.parallel && self.filtered_work > PAR_FILTER_WORK {
-                self.conns
-                    .par_iter_mut()
-                    .enumerate()
-                    .with_min_len(4)
-                    .try_for_each(update)?;
+                let conns = crate::team::SharedMut(self.conns.as_mut_ptr());
+                let first_error = std::sync::Mutex::new(None::<(usize, SimError)>);
+                self.team.run(self.conns.len(), &|ci| {
+                    // SAFETY: each connection index goes to one thread; `self.conns` outlives
+                    // the loop.
+                    let cs = unsafe { &mut *conns.at(ci) };
+                    if let Err(e) = update((ci, cs)) {
+                        let mut g = first_error.lock().unwrap_or_else(|p| p.into_inner());
+                        // the lowest connection index wins, whichever thread found it first
+                        if g.as_ref().is_none_or(|(c, _)| ci < *c) {
+                            *g = Some((ci, e));
+                        }
+                    }
+                });
+                let first = first_error.into_inner().unwrap_or_else(|p| p.into_inner());
+                if let Some((_, e)) = first {
+                    return Err(e);
+                }
             } else {
                 self.conns.iter_mut().enumerate().try_for_each(update)?;
             }

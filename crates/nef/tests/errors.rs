@@ -147,6 +147,12 @@ fn run_time_function_errors_name_node_and_step() {
     assert!(sim.run(f64::NAN).is_err());
     assert!(Simulator::with_options(&net, 0.0, 0, opts(1)).is_err());
     assert!(Simulator::with_options(&net, 0.001, 0, opts(0)).is_err());
+    let model = std::sync::Arc::new(build(&net, 0.001, 0, &opts(1).build).unwrap());
+    let e = match Simulator::from_model(model, Some(0)) {
+        Ok(_) => panic!("threads = 0 accepted"),
+        Err(e) => e.to_string(),
+    };
+    assert!(e.contains("threads") && e.contains(">= 1"), "{e}");
 }
 
 #[test]

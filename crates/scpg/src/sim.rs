@@ -43,7 +43,7 @@ pub enum SimError {
 }
 
 /// Receives progress of the long phases (build, simulation, output writing).
-pub trait Progress: Send {
+pub trait Progress {
     /// A phase starts with `total` units of work (steps, frames, …).
     fn begin(&mut self, phase: &str, total: u64);
     /// `done` of `total` units finished; `sim_time_s` is the simulated time reached (if any).
@@ -177,7 +177,7 @@ pub fn cpg_inputs(scn: &Scenario, with_perturbations: bool) -> Result<CpgInputs,
 }
 
 /// A CPG as the app drives it: the `cpg::Cpg` step interface plus access to recorded spikes.
-pub trait Brain: Cpg + Send {
+pub trait Brain: Cpg {
     /// Spikes recorded since the last call: per step, per recorded population, the indices of
     /// the neurons that spiked; `None` for models without spikes.
     fn take_spike_steps(&mut self) -> Option<Vec<Vec<Vec<u32>>>> {
@@ -186,10 +186,6 @@ pub trait Brain: Cpg + Send {
     /// Backend-specific figures (chip models: runtime breakdown, modelled energy).
     fn backend_report(&self) -> Vec<(String, f64)> {
         Vec::new()
-    }
-    /// The backend's worker threads, if it has its own (the closed loop runs inside them).
-    fn worker_pool(&self) -> Option<std::sync::Arc<nef::ThreadPool>> {
-        None
     }
 }
 
@@ -201,9 +197,6 @@ impl Brain for cpg::SpikingCpg {
     }
     fn backend_report(&self) -> Vec<(String, f64)> {
         self.backend().report()
-    }
-    fn worker_pool(&self) -> Option<std::sync::Arc<nef::ThreadPool>> {
-        cpg::SpikingCpg::worker_pool(self)
     }
 }
 
@@ -409,59 +402,55 @@ pub fn run_with(
         }
     };
     let mut collected_to = 0u64;
-    // the whole loop on one of the backend's workers: no thread hand-off per step
-    let pool = brain.worker_pool();
-    nef::in_pool(pool.as_deref(), || {
-        for k in 0..n_steps {
-            if stop.load(Ordering::Relaxed) {
-                stop_reason = "interrupted".into();
+    for k in 0..n_steps {
+        if stop.load(Ordering::Relaxed) {
+            stop_reason = "interrupted".into();
+            break;
+        }
+        let t = k as f64 * scn.dt_s;
+        let base = schedule.at(t);
+        let drives = ctl.command(base, t, scn.control.enabled);
+        let out = match brain.step(drives) {
+            Ok(o) => o,
+            Err(e) => {
+                stop_reason = format!("error: cpg at step {} (t = {t:.3} s): {e}", k + 1);
                 break;
             }
-            let t = k as f64 * scn.dt_s;
-            let base = schedule.at(t);
-            let drives = ctl.command(base, t, scn.control.enabled);
-            let out = match brain.step(drives) {
-                Ok(o) => o,
+        };
+        if let (Some(b), Some(rec)) = (body.as_mut(), body_rec.as_mut()) {
+            let s = match b.step(&out.psi_rad) {
+                Ok(s) => s,
                 Err(e) => {
-                    stop_reason = format!("error: cpg at step {} (t = {t:.3} s): {e}", k + 1);
+                    stop_reason = format!("error: body at step {} (t = {t:.3} s): {e}", k + 1);
                     break;
                 }
             };
-            if let (Some(b), Some(rec)) = (body.as_mut(), body_rec.as_mut()) {
-                let s = match b.step(&out.psi_rad) {
-                    Ok(s) => s,
-                    Err(e) => {
-                        stop_reason = format!("error: body at step {} (t = {t:.3} s): {e}", k + 1);
-                        break;
-                    }
-                };
-                ctl.observe(s.head_yaw_rad);
-                rec.swim.record(s);
-                rec.active_targets_rad
-                    .extend_from_slice(&s.joint_targets_rad);
-                rec.averaged_yaw_rad.push(ctl.averaged_yaw_rad());
-                if (k + 1) % shape_every == 0 {
-                    rec.shape_time_s.push(s.time_s);
-                    rec.shape.push(
-                        s.segments
-                            .iter()
-                            .map(|g| [g.origin_m[0], g.origin_m[1], g.yaw_rad])
-                            .collect(),
-                    );
-                }
-            }
-            trace.push(out, drives);
-            scheduled.push(base);
-            steps += 1;
-            if (k + 1) % report_every == 0 {
-                progress.update(steps, Some(steps as f64 * scn.dt_s));
-            }
-            if (k + 1) % 1000 == 0 {
-                collect(brain.as_mut(), &mut spikes, collected_to);
-                collected_to = steps;
+            ctl.observe(s.head_yaw_rad);
+            rec.swim.record(s);
+            rec.active_targets_rad
+                .extend_from_slice(&s.joint_targets_rad);
+            rec.averaged_yaw_rad.push(ctl.averaged_yaw_rad());
+            if (k + 1) % shape_every == 0 {
+                rec.shape_time_s.push(s.time_s);
+                rec.shape.push(
+                    s.segments
+                        .iter()
+                        .map(|g| [g.origin_m[0], g.origin_m[1], g.yaw_rad])
+                        .collect(),
+                );
             }
         }
-    });
+        trace.push(out, drives);
+        scheduled.push(base);
+        steps += 1;
+        if (k + 1) % report_every == 0 {
+            progress.update(steps, Some(steps as f64 * scn.dt_s));
+        }
+        if (k + 1) % 1000 == 0 {
+            collect(brain.as_mut(), &mut spikes, collected_to);
+            collected_to = steps;
+        }
+    }
     collect(brain.as_mut(), &mut spikes, collected_to);
     progress.update(steps, Some(steps as f64 * scn.dt_s));
     progress.end();
