@@ -227,8 +227,8 @@ impl LifStep {
 
     /// One block of at most [`BLOCK`] neurons, branch-free so the compiler vectorises it: every
     /// neuron takes every path (whole step, frozen, partial step with the `expm1` polynomial)
-    /// and selects its own. Requires `self.small`. A spiking neuron is flagged 1 and left with
-    /// its pre-reset voltage, its current in `js`, for [`LifStep::finish_spike`]; its
+    /// and selects its own. Requires `self.small`. A spiking neuron is flagged (all bits set) and left with
+    /// its pre-reset voltage, its current in `js`, for [`LifStep::finish_spikes`]; its
     /// refractory time is overwritten there.
     #[inline(always)]
     fn block(
@@ -237,7 +237,7 @@ impl LifStep {
         vs: &mut [f64],
         rs: &mut [f64],
         js: &mut [f64; BLOCK],
-        flags: &mut [u8; BLOCK],
+        flags: &mut [u64; BLOCK],
     ) {
         use crate::fastmath::expm1_small;
         let m = vs.len().min(rs.len()).min(BLOCK);
@@ -260,7 +260,8 @@ impl LifStep {
             };
             let vv = v - (j - v) * em1;
             let spike = vv > 1.0;
-            flags[i] = spike as u8;
+            // all ones when spiking: the compare mask itself, stored without packing
+            flags[i] = (spike as u64).wrapping_neg();
             js[i] = j;
             vs[i] = if !spike && vv < self.min_voltage {
                 self.min_voltage
@@ -271,18 +272,54 @@ impl LifStep {
         }
     }
 
-    /// The spike half of [`LifStep::step_one`] for a neuron left by [`LifStep::block`] with its
-    /// pre-reset voltage `v` and current `j`: spike time, refractory time, reset.
+    /// The spike half of [`LifStep::step_one`] (spike time, refractory time, reset) for the
+    /// neurons `idx` of a block, left by [`LifStep::block`] with their pre-reset voltages and
+    /// currents. Vectorised: their voltages and
+    /// currents are gathered into `gv`/`gj`, the spike times computed side by side (the
+    /// polynomial `log1p` for all, the standard library's redone for the rare argument outside
+    /// its range), then scattered back. The same operations per neuron, so the same bits.
     #[inline(always)]
-    fn finish_spike(&self, j: f64, v: &mut f64, r: &mut f64) {
-        let t_spike = self.dt + self.tau_rc * crate::fastmath::log1p(-(*v - 1.0) / (j - 1.0));
-        *r = self.tau_ref + t_spike;
-        *v = 0.0;
+    fn finish_spikes(
+        &self,
+        idx: &[u32],
+        js: &[f64; BLOCK],
+        vb: &mut [f64],
+        rb: &mut [f64],
+        gv: &mut [f64; BLOCK],
+        gj: &mut [f64; BLOCK],
+    ) {
+        use crate::fastmath::{log1p_small, SMALL_ARG_MAX};
+        let count = idx.len().min(BLOCK);
+        for (k, &i) in idx.iter().take(count).enumerate() {
+            gv[k] = vb[i as usize];
+            gj[k] = js[i as usize];
+        }
+        // gv[k] ← refractory time after the spike; gj[k] ← log1p's argument
+        let mut outside = false;
+        for k in 0..count {
+            let y = -(gv[k] - 1.0) / (gj[k] - 1.0);
+            let inside = (-SMALL_ARG_MAX..=0.0).contains(&y);
+            outside |= !inside;
+            gj[k] = y;
+            gv[k] = self.tau_ref + (self.dt + self.tau_rc * log1p_small(y));
+        }
+        if outside {
+            for k in 0..count {
+                let y = gj[k];
+                if !(-SMALL_ARG_MAX..=0.0).contains(&y) {
+                    gv[k] = self.tau_ref + (self.dt + self.tau_rc * y.ln_1p());
+                }
+            }
+        }
+        for (k, &i) in idx.iter().take(count).enumerate() {
+            rb[i as usize] = gv[k];
+            vb[i as usize] = 0.0;
+        }
     }
 
     /// Steps `n` neurons whose input current is `j_at(i)`: [`LifStep::block`] per block, a
-    /// branch-free compaction of its spikes, then [`LifStep::finish_spike`] on each (scalar:
-    /// only ~1 neuron in 8 spikes per step, so the division and `log1p` are not paid by all).
+    /// branch-free compaction of its spikes, then [`LifStep::finish_spikes`] on them (only ~1
+    /// neuron in 8 spikes per step, so the division and `log1p` are not paid by all).
     /// Without `self.small`, `step_one` on every neuron.
     #[inline(always)]
     fn run<C: Compact>(
@@ -302,19 +339,18 @@ impl LifStep {
             }
             return;
         }
-        let mut flags = [0u8; BLOCK];
+        let mut flags = [0u64; BLOCK];
         let mut js = [0.0f64; BLOCK];
         let mut idx = [0u32; IDX_LEN];
+        let (mut gv, mut gj) = ([0.0f64; BLOCK], [0.0f64; BLOCK]);
         for (b, (vb, rb)) in vs.chunks_mut(BLOCK).zip(rs.chunks_mut(BLOCK)).enumerate() {
             let start = b * BLOCK;
             let m = vb.len();
             self.block(|i| j_at(start + i), vb, rb, &mut js, &mut flags);
             let count = C::compact(&flags[..m], &mut idx);
-            for &i in &idx[..count] {
-                let i = i as usize;
-                self.finish_spike(js[i], &mut vb[i], &mut rb[i]);
-                out.spiked.push((start + i) as u32);
-            }
+            self.finish_spikes(&idx[..count], &js, vb, rb, &mut gv, &mut gj);
+            out.spiked
+                .extend(idx[..count].iter().map(|&i| start as u32 + i));
         }
     }
 }
@@ -322,11 +358,11 @@ impl LifStep {
 /// Length of the spike-index buffer of a block: [`BLOCK`] plus room for one full vector store.
 const IDX_LEN: usize = BLOCK + 16;
 
-/// Compaction of a block's spike flags (bytes 0/1) into the ascending indices of the set ones;
-/// returns their number. Branch-free: spikes are too frequent and irregular for a predicted
-/// branch per neuron.
+/// Compaction of a block's spike flags (0 or all bits set) into the ascending indices of the set
+/// ones; returns their number. Branch-free: spikes are too frequent and irregular for a
+/// predicted branch per neuron.
 trait Compact {
-    fn compact(flags: &[u8], idx: &mut [u32; IDX_LEN]) -> usize;
+    fn compact(flags: &[u64], idx: &mut [u32; IDX_LEN]) -> usize;
 }
 
 /// Portable compaction: always store, advance by the flag.
@@ -334,7 +370,7 @@ struct PortableCompact;
 
 impl Compact for PortableCompact {
     #[inline(always)]
-    fn compact(flags: &[u8], idx: &mut [u32; IDX_LEN]) -> usize {
+    fn compact(flags: &[u64], idx: &mut [u32; IDX_LEN]) -> usize {
         let mut count = 0;
         for (i, &f) in flags.iter().take(BLOCK).enumerate() {
             idx[count] = i as u32;
@@ -344,40 +380,60 @@ impl Compact for PortableCompact {
     }
 }
 
-/// AVX-512 compaction: 16 flags → mask → `vpcompressd` of the lane indices.
+/// x86 compaction (AVX2): four flags → a 4-bit mask (their sign bits) → the lane indices of the
+/// set ones from a 16-entry table, stored four at a time. Used by the AVX2 and AVX-512 builds.
 #[cfg(target_arch = "x86_64")]
-struct Avx512Compact;
+struct X86Compact;
 
 #[cfg(target_arch = "x86_64")]
-impl Compact for Avx512Compact {
+impl Compact for X86Compact {
     #[inline(always)]
-    fn compact(flags: &[u8], idx: &mut [u32; IDX_LEN]) -> usize {
-        // SAFETY: only the AVX-512 kernel variants use this type, and they are selected after
-        // `avx512()` confirmed the CPU features.
-        unsafe { compact_avx512(flags, idx) }
+    fn compact(flags: &[u64], idx: &mut [u32; IDX_LEN]) -> usize {
+        // SAFETY: only the AVX2 and AVX-512 kernel variants use this type, and they are selected
+        // after `avx2_fma()` / `avx512()` confirmed the CPU features (both include AVX2).
+        unsafe { compact_avx2(flags, idx) }
     }
 }
 
+/// For each 4-bit mask, the ascending lanes of its set bits (the rest: don't care).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512bw,avx512vl")]
-unsafe fn compact_avx512(flags: &[u8], idx: &mut [u32; IDX_LEN]) -> usize {
+static LANES4: [[u32; 4]; 16] = {
+    let mut t = [[0u32; 4]; 16];
+    let mut m = 0;
+    while m < 16 {
+        let mut k = 0;
+        let mut lane = 0;
+        while lane < 4 {
+            if m & (1 << lane) != 0 {
+                t[m][k] = lane as u32;
+                k += 1;
+            }
+            lane += 1;
+        }
+        m += 1;
+    }
+    t
+};
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn compact_avx2(flags: &[u64], idx: &mut [u32; IDX_LEN]) -> usize {
     use std::arch::x86_64::*;
     let m = flags.len().min(BLOCK);
     let mut count = 0;
     let mut base = 0;
-    let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-    while base + 16 <= m {
-        // SAFETY: base + 16 <= m <= flags.len(); count <= base <= BLOCK - 16, so the 16-lane
-        // store ends inside idx (IDX_LEN = BLOCK + 16).
+    while base + 4 <= m {
+        // SAFETY: base + 4 <= m <= flags.len(); count <= base <= BLOCK - 4, so the 4-lane store
+        // ends inside idx (IDX_LEN >= BLOCK + 4).
         unsafe {
-            let f = _mm_loadu_si128(flags.as_ptr().add(base).cast());
-            let mask = _mm_test_epi8_mask(f, f);
-            let ids = _mm512_add_epi32(iota, _mm512_set1_epi32(base as i32));
-            let packed = _mm512_maskz_compress_epi32(mask, ids);
-            _mm512_storeu_si512(idx.as_mut_ptr().add(count).cast(), packed);
+            let f = _mm256_loadu_pd(flags.as_ptr().add(base).cast());
+            let mask = _mm256_movemask_pd(f) as usize; // sign bits: set for a spike
+            let lanes = _mm_loadu_si128(LANES4[mask].as_ptr().cast());
+            let ids = _mm_add_epi32(lanes, _mm_set1_epi32(base as i32));
+            _mm_storeu_si128(idx.as_mut_ptr().add(count).cast(), ids);
             count += mask.count_ones() as usize;
         }
-        base += 16;
+        base += 4;
     }
     for (i, &f) in flags.iter().enumerate().take(m).skip(base) {
         idx[count] = i as u32;
@@ -492,7 +548,7 @@ impl Lif {
         state: &mut NeuronState,
         out: &mut StepOutput,
     ) {
-        self.step_impl::<Avx512Compact>(dt, j, state, out)
+        self.step_impl::<X86Compact>(dt, j, state, out)
     }
 
     /// [`Lif::step_encoded_impl`] compiled for AVX-512 (same bits, see [`Lif::step_avx2`]).
@@ -510,7 +566,7 @@ impl Lif {
         state: &mut NeuronState,
         out: &mut StepOutput,
     ) {
-        self.step_encoded_impl::<Avx512Compact>(dt, bias, enc_t, u, extra, current, state, out)
+        self.step_encoded_impl::<X86Compact>(dt, bias, enc_t, u, extra, current, state, out)
     }
 
     /// [`Lif::step_impl`] compiled for AVX2 + FMA. Same operations, so the same bits: Rust never
@@ -519,7 +575,7 @@ impl Lif {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn step_avx2(&self, dt: f64, j: &[f64], state: &mut NeuronState, out: &mut StepOutput) {
-        self.step_impl::<PortableCompact>(dt, j, state, out)
+        self.step_impl::<X86Compact>(dt, j, state, out)
     }
 
     /// The plain step with given currents.
@@ -550,7 +606,7 @@ impl Lif {
         state: &mut NeuronState,
         out: &mut StepOutput,
     ) {
-        self.step_encoded_impl::<PortableCompact>(dt, bias, enc_t, u, extra, current, state, out)
+        self.step_encoded_impl::<X86Compact>(dt, bias, enc_t, u, extra, current, state, out)
     }
 
     /// Encode + step in one pass for up to 4 dimensions, with J formed exactly as [`encode`]
