@@ -20,6 +20,18 @@ pub struct StepOutput {
     pub spiked: Vec<u32>,
     /// Rates in Hz for non-spiking models (empty for spiking ones).
     pub rates: Vec<f64>,
+    /// The LIF kernel's per-block buffers, kept between steps (not zeroed for every call).
+    scratch: Option<Box<LifScratch>>,
+}
+
+/// Buffers of one block of the branch-free LIF kernel (see [`LifStep::run`]).
+#[derive(Debug, Clone)]
+struct LifScratch {
+    flags: [u64; BLOCK],
+    js: [f64; BLOCK],
+    idx: [u32; IDX_LEN],
+    gv: [f64; BLOCK],
+    gj: [f64; BLOCK],
 }
 
 /// A neuron model: its rate curve (used for decoder solving), its gain/bias map and its step.
@@ -339,16 +351,28 @@ impl LifStep {
             }
             return;
         }
-        let mut flags = [0u64; BLOCK];
-        let mut js = [0.0f64; BLOCK];
-        let mut idx = [0u32; IDX_LEN];
-        let (mut gv, mut gj) = ([0.0f64; BLOCK], [0.0f64; BLOCK]);
+        let sc = out.scratch.get_or_insert_with(|| {
+            Box::new(LifScratch {
+                flags: [0; BLOCK],
+                js: [0.0; BLOCK],
+                idx: [0; IDX_LEN],
+                gv: [0.0; BLOCK],
+                gj: [0.0; BLOCK],
+            })
+        });
+        let LifScratch {
+            flags,
+            js,
+            idx,
+            gv,
+            gj,
+        } = &mut **sc;
         for (b, (vb, rb)) in vs.chunks_mut(BLOCK).zip(rs.chunks_mut(BLOCK)).enumerate() {
             let start = b * BLOCK;
             let m = vb.len();
-            self.block(|i| j_at(start + i), vb, rb, &mut js, &mut flags);
-            let count = C::compact(&flags[..m], &mut idx);
-            self.finish_spikes(&idx[..count], &js, vb, rb, &mut gv, &mut gj);
+            self.block(|i| j_at(start + i), vb, rb, js, flags);
+            let count = C::compact(&flags[..m], idx);
+            self.finish_spikes(&idx[..count], js, vb, rb, gv, gj);
             out.spiked
                 .extend(idx[..count].iter().map(|&i| start as u32 + i));
         }
