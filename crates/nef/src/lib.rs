@@ -22,6 +22,8 @@ pub mod cache;
 pub mod dists;
 pub mod error;
 pub mod fastmath;
+#[cfg(target_arch = "x86_64")]
+mod lif_avx2;
 pub mod network;
 pub mod neurons;
 pub mod simulator;

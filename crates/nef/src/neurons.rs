@@ -21,17 +21,35 @@ pub struct StepOutput {
     /// Rates in Hz for non-spiking models (empty for spiking ones).
     pub rates: Vec<f64>,
     /// The LIF kernel's per-block buffers, kept between steps (not zeroed for every call).
-    scratch: Option<Box<LifScratch>>,
+    pub(crate) scratch: Option<Box<LifScratch>>,
 }
 
-/// Buffers of one block of the branch-free LIF kernel (see [`LifStep::run`]).
+/// Buffers of one block of the branch-free LIF kernels (see [`LifStep::run`]).
 #[derive(Debug, Clone)]
-struct LifScratch {
-    flags: [u64; BLOCK],
-    js: [f64; BLOCK],
-    idx: [u32; IDX_LEN],
-    gv: [f64; BLOCK],
-    gj: [f64; BLOCK],
+pub(crate) struct LifScratch {
+    pub(crate) flags: [u64; BLOCK],
+    pub(crate) js: [f64; BLOCK],
+    pub(crate) idx: [u32; IDX_LEN],
+    pub(crate) pidx: [u32; IDX_LEN],
+    pub(crate) midx: [u32; IDX_LEN],
+    pub(crate) gv: [f64; BLOCK],
+    pub(crate) gj: [f64; BLOCK],
+    pub(crate) gr: [f64; BLOCK],
+}
+
+impl LifScratch {
+    pub(crate) fn new() -> Box<LifScratch> {
+        Box::new(LifScratch {
+            flags: [0; BLOCK],
+            js: [0.0; BLOCK],
+            idx: [0; IDX_LEN],
+            pidx: [0; IDX_LEN],
+            midx: [0; IDX_LEN],
+            gv: [0.0; BLOCK],
+            gj: [0.0; BLOCK],
+            gr: [0.0; BLOCK],
+        })
+    }
 }
 
 /// A neuron model: its rate curve (used for decoder solving), its gain/bias map and its step.
@@ -174,18 +192,18 @@ impl Default for Lif {
 
 /// Constants of one LIF step, computed once per call.
 #[derive(Clone, Copy)]
-struct LifStep {
-    dt: f64,
+pub(crate) struct LifStep {
+    pub(crate) dt: f64,
     /// `1/τ_rc` in 1/s: the step uses `−Δ·(1/τ_rc)` where Nengo divides (≤ 1 ulp apart).
-    inv_tau_rc: f64,
-    tau_rc: f64,
-    tau_ref: f64,
-    min_voltage: f64,
+    pub(crate) inv_tau_rc: f64,
+    pub(crate) tau_rc: f64,
+    pub(crate) tau_ref: f64,
+    pub(crate) min_voltage: f64,
     /// `expm1(−dt/τ_rc)`: the factor of a whole, non-refractory step.
-    k_full: f64,
+    pub(crate) k_full: f64,
     /// True when `dt/τ_rc ≤ SMALL_ARG_MAX`, so every partial-step argument is in the polynomial's
     /// range and the branch-free kernel applies.
-    small: bool,
+    pub(crate) small: bool,
 }
 
 impl Lif {
@@ -209,7 +227,7 @@ impl LifStep {
     /// value on the arguments that occur, the C library outside them). The reference for the
     /// branch-free [`LifStep::block`], which gives the same bits.
     #[inline(always)]
-    fn step_one(&self, j: f64, v: &mut f64, r: &mut f64) -> bool {
+    pub(crate) fn step_one(&self, j: f64, v: &mut f64, r: &mut f64) -> bool {
         let dt = self.dt;
         let rr = *r - dt;
         let delta = (dt - rr).clamp(0.0, dt);
@@ -291,7 +309,7 @@ impl LifStep {
     /// polynomial `log1p` for all, the standard library's redone for the rare argument outside
     /// its range), then scattered back. The same operations per neuron, so the same bits.
     #[inline(always)]
-    fn finish_spikes(
+    pub(crate) fn finish_spikes(
         &self,
         idx: &[u32],
         js: &[f64; BLOCK],
@@ -351,21 +369,14 @@ impl LifStep {
             }
             return;
         }
-        let sc = out.scratch.get_or_insert_with(|| {
-            Box::new(LifScratch {
-                flags: [0; BLOCK],
-                js: [0.0; BLOCK],
-                idx: [0; IDX_LEN],
-                gv: [0.0; BLOCK],
-                gj: [0.0; BLOCK],
-            })
-        });
+        let sc = out.scratch.get_or_insert_with(LifScratch::new);
         let LifScratch {
             flags,
             js,
             idx,
             gv,
             gj,
+            ..
         } = &mut **sc;
         for (b, (vb, rb)) in vs.chunks_mut(BLOCK).zip(rs.chunks_mut(BLOCK)).enumerate() {
             let start = b * BLOCK;
@@ -380,7 +391,7 @@ impl LifStep {
 }
 
 /// Length of the spike-index buffer of a block: [`BLOCK`] plus room for one full vector store.
-const IDX_LEN: usize = BLOCK + 16;
+pub(crate) const IDX_LEN: usize = BLOCK + 16;
 
 /// Compaction of a block's spike flags (0 or all bits set) into the ascending indices of the set
 /// ones; returns their number. Branch-free: spikes are too frequent and irregular for a
@@ -421,7 +432,7 @@ impl Compact for X86Compact {
 
 /// For each 4-bit mask, the ascending lanes of its set bits (the rest: don't care).
 #[cfg(target_arch = "x86_64")]
-static LANES4: [[u32; 4]; 16] = {
+pub(crate) static LANES4: [[u32; 4]; 16] = {
     let mut t = [[0u32; 4]; 16];
     let mut m = 0;
     while m < 16 {
@@ -440,7 +451,7 @@ static LANES4: [[u32; 4]; 16] = {
 };
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,popcnt")]
 unsafe fn compact_avx2(flags: &[u64], idx: &mut [u32; IDX_LEN]) -> usize {
     use std::arch::x86_64::*;
     let m = flags.len().min(BLOCK);
@@ -467,7 +478,7 @@ unsafe fn compact_avx2(flags: &[u64], idx: &mut [u32; IDX_LEN]) -> usize {
 }
 
 /// Neurons per block of the branch-free LIF kernel (its flags live on the stack).
-const BLOCK: usize = 256;
+pub(crate) const BLOCK: usize = 256;
 
 impl NeuronType for Lif {
     fn name(&self) -> String {
@@ -498,12 +509,12 @@ impl NeuronType for Lif {
         #[cfg(target_arch = "x86_64")]
         {
             if avx512() {
-                // SAFETY: the CPU supports AVX-512 F/VL/DQ/BW and FMA (checked just above).
+                // SAFETY: the CPU supports AVX-512 F/VL/DQ/BW, FMA and POPCNT (checked just above).
                 unsafe { self.step_avx512(dt, j, state, out) };
                 return;
             }
             if avx2_fma() {
-                // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+                // SAFETY: the CPU supports AVX2, FMA and POPCNT (checked just above).
                 unsafe { self.step_avx2(dt, j, state, out) };
                 return;
             }
@@ -529,12 +540,12 @@ impl NeuronType for Lif {
         #[cfg(target_arch = "x86_64")]
         {
             if avx512() {
-                // SAFETY: the CPU supports AVX-512 F/VL/DQ/BW and FMA (checked just above).
+                // SAFETY: the CPU supports AVX-512 F/VL/DQ/BW, FMA and POPCNT (checked just above).
                 unsafe { self.step_encoded_avx512(dt, bias, enc_t, u, extra, current, state, out) };
                 return;
             }
             if avx2_fma() {
-                // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+                // SAFETY: the CPU supports AVX2, FMA and POPCNT (checked just above).
                 unsafe { self.step_encoded_avx2(dt, bias, enc_t, u, extra, current, state, out) };
                 return;
             }
@@ -543,11 +554,13 @@ impl NeuronType for Lif {
     }
 }
 
-/// True when the CPU has AVX2 and FMA (cached by the standard library after the first call).
+/// True when the CPU has AVX2, FMA and POPCNT (cached by the standard library after the first call).
 #[cfg(target_arch = "x86_64")]
 #[inline]
 fn avx2_fma() -> bool {
-    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+    std::arch::is_x86_feature_detected!("avx2")
+        && std::arch::is_x86_feature_detected!("fma")
+        && std::arch::is_x86_feature_detected!("popcnt")
 }
 
 /// True when the CPU has the AVX-512 subsets the LIF kernel is compiled for (and FMA).
@@ -559,12 +572,13 @@ fn avx512() -> bool {
         && std::arch::is_x86_feature_detected!("avx512dq")
         && std::arch::is_x86_feature_detected!("avx512bw")
         && std::arch::is_x86_feature_detected!("fma")
+        && std::arch::is_x86_feature_detected!("popcnt")
 }
 
 impl Lif {
     /// [`Lif::step_impl`] compiled for AVX-512 (same bits, see [`Lif::step_avx2`]).
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma,popcnt")]
     unsafe fn step_avx512(
         &self,
         dt: f64,
@@ -577,7 +591,7 @@ impl Lif {
 
     /// [`Lif::step_encoded_impl`] compiled for AVX-512 (same bits, see [`Lif::step_avx2`]).
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma,popcnt")]
     #[allow(clippy::too_many_arguments)]
     unsafe fn step_encoded_avx512(
         &self,
@@ -597,9 +611,15 @@ impl Lif {
     /// fuses multiply-adds on its own, and the explicit `mul_add`s of [`crate::fastmath`] are
     /// exactly rounded with or without the instruction.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
+    #[target_feature(enable = "avx2,fma,popcnt")]
     unsafe fn step_avx2(&self, dt: f64, j: &[f64], state: &mut NeuronState, out: &mut StepOutput) {
-        self.step_impl::<X86Compact>(dt, j, state, out)
+        let c = self.consts(dt);
+        if c.small {
+            // SAFETY: this function's caller guarantees AVX2, FMA and POPCNT
+            unsafe { c.run_avx2(j.len(), &crate::lif_avx2::Given(j), state, out) }
+        } else {
+            c.run::<X86Compact>(j.len(), |i| j[i], state, out)
+        }
     }
 
     /// The plain step with given currents.
@@ -617,7 +637,7 @@ impl Lif {
 
     /// [`Lif::step_encoded_impl`] compiled for AVX2 + FMA (same bits, see [`Lif::step_avx2`]).
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
+    #[target_feature(enable = "avx2,fma,popcnt")]
     #[allow(clippy::too_many_arguments)]
     unsafe fn step_encoded_avx2(
         &self,
@@ -630,7 +650,30 @@ impl Lif {
         state: &mut NeuronState,
         out: &mut StepOutput,
     ) {
-        self.step_encoded_impl::<X86Compact>(dt, bias, enc_t, u, extra, current, state, out)
+        use crate::lif_avx2::Encoded;
+        let c = self.consts(dt);
+        let n = bias.len();
+        macro_rules! fused_avx2 {
+            ($d:literal) => {{
+                let src = Encoded::<$d> {
+                    bias,
+                    cols: std::array::from_fn(|k| &enc_t[k * n..(k + 1) * n]),
+                    u: u.try_into().expect("input of size D"),
+                };
+                // SAFETY: this function's caller guarantees AVX2, FMA and POPCNT
+                unsafe { c.run_avx2(n, &src, state, out) }
+            }};
+        }
+        match (c.small, u.len(), extra) {
+            (true, 0, None) => fused_avx2!(0),
+            (true, 1, None) => fused_avx2!(1),
+            (true, 2, None) => fused_avx2!(2),
+            (true, 3, None) => fused_avx2!(3),
+            (true, 4, None) => fused_avx2!(4),
+            _ => {
+                self.step_encoded_impl::<X86Compact>(dt, bias, enc_t, u, extra, current, state, out)
+            }
+        }
     }
 
     /// Encode + step in one pass for up to 4 dimensions, with J formed exactly as [`encode`]

@@ -1,0 +1,218 @@
+//! The LIF step of [`crate::neurons::Lif`] written with AVX2 + FMA intrinsics (x86-64).
+//!
+//! Why by hand: the auto-vectorised kernel (`LifStep::block` in `neurons.rs`) evaluates the
+//! partial-step `expm1` polynomial for every neuron, stores a flag per neuron and compacts the
+//! flags in a second pass; on AVX2 (16 vector registers) those cost about half of its time. Here
+//! one pass per 4 neurons takes the whole-step and frozen paths, and turns the compare masks of
+//! "spiked" and "partial step" directly into index lists (`movemask` + a 16-entry lane table).
+//! The ~1 neuron in 10 that ends its refractory period inside the step gets the polynomial in a
+//! second, gathered pass. Every neuron goes through the same operations as `LifStep::step_one`,
+//! in the same order, so the bits are the same (tested against it in `neurons.rs`).
+
+use crate::neurons::{LifScratch, LifStep, StepOutput, BLOCK, LANES4};
+use crate::NeuronState;
+use std::arch::x86_64::*;
+
+/// Where the input currents come from: a slice, or encoders × input + bias.
+pub(crate) trait Currents {
+    /// J of neurons `i..i + 4` (`i + 4 <= n`).
+    ///
+    /// # Safety
+    /// AVX is available and `i + 4` is within the ensemble.
+    unsafe fn j4(&self, i: usize) -> __m256d;
+    /// J of neuron `i`, the same bits as a lane of [`Currents::j4`].
+    fn j1(&self, i: usize) -> f64;
+}
+
+/// Currents given as a slice.
+pub(crate) struct Given<'a>(pub(crate) &'a [f64]);
+
+impl Currents for Given<'_> {
+    #[inline(always)]
+    unsafe fn j4(&self, i: usize) -> __m256d {
+        debug_assert!(i + 4 <= self.0.len());
+        // SAFETY: the caller keeps i + 4 within the slice
+        unsafe { _mm256_loadu_pd(self.0.as_ptr().add(i)) }
+    }
+    #[inline(always)]
+    fn j1(&self, i: usize) -> f64 {
+        self.0[i]
+    }
+}
+
+/// `bias + (((0 + e_0 u_0) + e_1 u_1) + …)`, as `neurons::encode` forms it.
+pub(crate) struct Encoded<'a, const D: usize> {
+    pub(crate) bias: &'a [f64],
+    pub(crate) cols: [&'a [f64]; D],
+    pub(crate) u: [f64; D],
+}
+
+impl<const D: usize> Currents for Encoded<'_, D> {
+    #[inline(always)]
+    unsafe fn j4(&self, i: usize) -> __m256d {
+        debug_assert!(i + 4 <= self.bias.len());
+        // SAFETY: the caller keeps i + 4 within the ensemble; every column has its length
+        unsafe {
+            let mut acc = _mm256_setzero_pd();
+            for k in 0..D {
+                let e = _mm256_loadu_pd(self.cols[k].as_ptr().add(i));
+                acc = _mm256_add_pd(acc, _mm256_mul_pd(e, _mm256_set1_pd(self.u[k])));
+            }
+            _mm256_add_pd(_mm256_loadu_pd(self.bias.as_ptr().add(i)), acc)
+        }
+    }
+    #[inline(always)]
+    fn j1(&self, i: usize) -> f64 {
+        let mut acc = 0.0;
+        for k in 0..D {
+            acc += self.cols[k][i] * self.u[k];
+        }
+        self.bias[i] + acc
+    }
+}
+
+/// Appends the lanes of the 4-bit `mask` plus `base` at `list[*count..]` (always stores 4).
+///
+/// # Safety
+/// AVX2 is available and `*count + 4 <= list.len()`.
+#[inline(always)]
+unsafe fn push_lanes(list: &mut [u32], count: &mut usize, mask: i32, base: usize) {
+    debug_assert!(*count + 4 <= list.len());
+    // SAFETY: the caller guarantees room for a 4-lane store at *count
+    unsafe {
+        let lanes = _mm_loadu_si128(LANES4[mask as usize].as_ptr().cast());
+        let ids = _mm_add_epi32(lanes, _mm_set1_epi32(base as i32));
+        _mm_storeu_si128(list.as_mut_ptr().add(*count).cast(), ids);
+    }
+    *count += mask.count_ones() as usize;
+}
+
+impl LifStep {
+    /// [`LifStep::run`] for `self.small`, by hand for AVX2 + FMA (see the module docs).
+    ///
+    /// # Safety
+    /// The CPU has AVX2, FMA and POPCNT.
+    #[target_feature(enable = "avx2,fma,popcnt")]
+    pub(crate) unsafe fn run_avx2<S: Currents>(
+        &self,
+        n: usize,
+        src: &S,
+        state: &mut NeuronState,
+        out: &mut StepOutput,
+    ) {
+        debug_assert!(self.small);
+        let StepOutput {
+            spiked, scratch, ..
+        } = out;
+        spiked.clear();
+        let sc = scratch.get_or_insert_with(LifScratch::new);
+        let LifScratch {
+            js,
+            idx,
+            pidx,
+            midx,
+            gv,
+            gj,
+            gr,
+            ..
+        } = &mut **sc;
+        let (vs, rs) = (&mut state.voltage[..n], &mut state.refractory_time[..n]);
+        let dt = _mm256_set1_pd(self.dt);
+        let k_full = _mm256_set1_pd(self.k_full);
+        let neg_zero = _mm256_set1_pd(-0.0);
+        let one = _mm256_set1_pd(1.0);
+        let min_v = _mm256_set1_pd(self.min_voltage);
+        let zero = _mm256_setzero_pd();
+        let all = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+        for (b, (vb, rb)) in vs.chunks_mut(BLOCK).zip(rs.chunks_mut(BLOCK)).enumerate() {
+            let start = b * BLOCK;
+            let m = vb.len();
+            let m4 = m & !3;
+            let (mut count, mut partials) = (0usize, 0usize);
+            let mut i = 0;
+            while i < m4 {
+                // SAFETY: i + 4 <= m4 <= m, the block's length (and js's); count, partials <= i,
+                // so the 4-lane index stores end inside idx/pidx (IDX_LEN >= BLOCK + 4).
+                unsafe {
+                    let j = src.j4(start + i);
+                    let vp = vb.as_mut_ptr().add(i);
+                    let rp = rb.as_mut_ptr().add(i);
+                    let v = _mm256_loadu_pd(vp);
+                    let rn = _mm256_sub_pd(_mm256_loadu_pd(rp), dt);
+                    let d = _mm256_sub_pd(dt, rn); // step_one's Δ = clamp(d, 0, dt)
+                    let whole = _mm256_cmp_pd::<_CMP_GE_OQ>(d, dt);
+                    let frozen = _mm256_cmp_pd::<_CMP_LE_OQ>(d, zero);
+                    let partial = _mm256_andnot_pd(_mm256_or_pd(whole, frozen), all);
+                    let em1 = _mm256_blendv_pd(neg_zero, k_full, whole);
+                    let vv = _mm256_sub_pd(v, _mm256_mul_pd(_mm256_sub_pd(j, v), em1));
+                    let spike = _mm256_andnot_pd(partial, _mm256_cmp_pd::<_CMP_GT_OQ>(vv, one));
+                    let below = _mm256_cmp_pd::<_CMP_LT_OQ>(vv, min_v);
+                    let clamp = _mm256_andnot_pd(_mm256_or_pd(spike, partial), below);
+                    let v_new = _mm256_blendv_pd(_mm256_blendv_pd(vv, v, partial), min_v, clamp);
+                    _mm256_storeu_pd(vp, v_new);
+                    _mm256_storeu_pd(rp, rn);
+                    _mm256_storeu_pd(js.as_mut_ptr().add(i), j);
+                    push_lanes(idx, &mut count, _mm256_movemask_pd(spike), i);
+                    push_lanes(pidx, &mut partials, _mm256_movemask_pd(partial), i);
+                }
+                i += 4;
+            }
+            // partial steps, gathered: expm1 of the unrefractory part, update, spike test
+            for (k, &p) in pidx.iter().take(partials).enumerate() {
+                let p = p as usize;
+                gv[k] = vb[p];
+                gj[k] = js[p];
+                gr[k] = rb[p];
+            }
+            let mut any_spike = false;
+            for k in 0..partials.min(BLOCK) {
+                let (v, j) = (gv[k], gj[k]);
+                let d = self.dt - gr[k];
+                let vv = v - (j - v) * crate::fastmath::expm1_small(-d * self.inv_tau_rc);
+                let spike = vv > 1.0;
+                any_spike |= spike;
+                gv[k] = if !spike && vv < self.min_voltage {
+                    self.min_voltage
+                } else {
+                    vv
+                };
+                gj[k] = if spike { 1.0 } else { 0.0 };
+            }
+            for (k, &p) in pidx.iter().take(partials).enumerate() {
+                vb[p as usize] = gv[k];
+            }
+            let spikes: &[u32] = if any_spike {
+                // a neuron spiking in the step its refractory period ends (common at high
+                // rates): merge them into the ascending spike list, branch-free, with u32::MAX
+                // sentinels after both lists
+                let mut np = 0;
+                for k in 0..partials.min(BLOCK) {
+                    pidx[np] = pidx[k];
+                    np += (gj[k] != 0.0) as usize;
+                }
+                pidx[np] = u32::MAX;
+                idx[count] = u32::MAX;
+                let (mut a, mut c) = (0usize, 0usize);
+                for slot in midx.iter_mut().take(count + np) {
+                    let (x, y) = (idx[a], pidx[c]);
+                    let take_a = x < y;
+                    *slot = if take_a { x } else { y };
+                    a += take_a as usize;
+                    c += !take_a as usize;
+                }
+                count += np;
+                &midx[..count]
+            } else {
+                &idx[..count]
+            };
+            self.finish_spikes(spikes, js, vb, rb, gv, gj);
+            spiked.extend(spikes.iter().map(|&s| start as u32 + s));
+            // the last < 4 neurons of the ensemble
+            for i in m4..m {
+                if self.step_one(src.j1(start + i), &mut vb[i], &mut rb[i]) {
+                    spiked.push((start + i) as u32);
+                }
+            }
+        }
+    }
+}
