@@ -834,32 +834,35 @@ mod tests {
             ..Lif::default()
         };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        let n = 1000;
-        let d = 3;
-        let bias: Vec<f64> = (0..n).map(|_| rng.random_range(-2.0..3.0)).collect();
-        let enc: Vec<f64> = (0..n * d).map(|_| rng.random_range(-8.0..8.0)).collect();
-        let v0: Vec<f64> = (0..n).map(|_| rng.random()).collect();
-        let (mut a, mut b) = (lif.init_state(v0.clone()), lif.init_state(v0));
-        let (mut oa, mut ob) = (StepOutput::default(), StepOutput::default());
-        let mut cur = Vec::new();
-        let mut total = 0;
-        for step in 0..500 {
-            let u: Vec<f64> = (0..d)
-                .map(|k| ((step * (k + 1)) as f64 * 0.01).sin())
-                .collect();
-            lif.step_encoded(0.001, &bias, &enc, &u, None, &mut cur, &mut a, &mut oa);
-            let mut j = Vec::new();
-            encode(&bias, &enc, &u, None, &mut j);
-            lif.step(0.001, &j, &mut b, &mut ob);
-            assert_eq!(oa.spiked, ob.spiked);
-            total += oa.spiked.len();
+        let n = 1001; // a tail after the last full vector
+        for d in 0..=4 {
+            let bias: Vec<f64> = (0..n).map(|_| rng.random_range(-2.0..3.0)).collect();
+            let enc: Vec<f64> = (0..n * d).map(|_| rng.random_range(-8.0..8.0)).collect();
+            let v0: Vec<f64> = (0..n).map(|_| rng.random()).collect();
+            let (mut a, mut b) = (lif.init_state(v0.clone()), lif.init_state(v0));
+            let (mut oa, mut ob) = (StepOutput::default(), StepOutput::default());
+            let mut cur = Vec::new();
+            let mut total = 0;
+            for step in 0..500 {
+                let u: Vec<f64> = (0..d)
+                    .map(|k| ((step * (k + 1)) as f64 * 0.01).sin())
+                    .collect();
+                lif.step_encoded(0.001, &bias, &enc, &u, None, &mut cur, &mut a, &mut oa);
+                let mut j = Vec::new();
+                encode(&bias, &enc, &u, None, &mut j);
+                lif.step(0.001, &j, &mut b, &mut ob);
+                assert_eq!(oa.spiked, ob.spiked, "d = {d}, step {step}");
+                total += oa.spiked.len();
+            }
+            assert!(total > 1000, "d = {d}: {total} spikes");
+            let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&a.voltage), bits(&b.voltage), "d = {d}");
+            assert_eq!(
+                bits(&a.refractory_time),
+                bits(&b.refractory_time),
+                "d = {d}"
+            );
         }
-        assert!(total > 1000);
-        assert_eq!(
-            a.voltage.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
-            b.voltage.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
-        );
-        assert_eq!(a.refractory_time, b.refractory_time);
     }
 
     /// The branch-free kernel (in each compiled variant this CPU can run) against `step_one`
