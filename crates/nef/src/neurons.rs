@@ -24,8 +24,10 @@ pub struct StepOutput {
     pub(crate) scratch: Option<Box<LifScratch>>,
 }
 
-/// Buffers of one block of the branch-free LIF kernels (see [`LifStep::run`]).
+/// Buffers of one block of the branch-free LIF kernels (see [`LifStep::run`]; `pidx`, `midx`
+/// and `gr` are the hand-written AVX2 kernel's).
 #[derive(Debug, Clone)]
+#[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
 pub(crate) struct LifScratch {
     pub(crate) flags: [u64; BLOCK],
     pub(crate) js: [f64; BLOCK],
@@ -257,9 +259,9 @@ impl LifStep {
 
     /// One block of at most [`BLOCK`] neurons, branch-free so the compiler vectorises it: every
     /// neuron takes every path (whole step, frozen, partial step with the `expm1` polynomial)
-    /// and selects its own. Requires `self.small`. A spiking neuron is flagged (all bits set) and left with
-    /// its pre-reset voltage, its current in `js`, for [`LifStep::finish_spikes`]; its
-    /// refractory time is overwritten there.
+    /// and selects its own. Requires `self.small`. A spiking neuron is flagged (all bits set)
+    /// and left with its pre-reset voltage, its current in `js`, for [`LifStep::finish_spikes`];
+    /// its refractory time is overwritten there.
     #[inline(always)]
     fn block(
         &self,
@@ -304,10 +306,10 @@ impl LifStep {
 
     /// The spike half of [`LifStep::step_one`] (spike time, refractory time, reset) for the
     /// neurons `idx` of a block, left by [`LifStep::block`] with their pre-reset voltages and
-    /// currents. Vectorised: their voltages and
-    /// currents are gathered into `gv`/`gj`, the spike times computed side by side (the
-    /// polynomial `log1p` for all, the standard library's redone for the rare argument outside
-    /// its range), then scattered back. The same operations per neuron, so the same bits.
+    /// currents. Vectorised: their voltages and currents are gathered into `gv`/`gj`, the spike
+    /// times computed side by side (the polynomial `log1p` for all, the standard library's
+    /// redone for the rare argument outside its range), then scattered back. The same operations
+    /// per neuron, so the same bits.
     #[inline(always)]
     pub(crate) fn finish_spikes(
         &self,
@@ -425,7 +427,8 @@ impl Compact for X86Compact {
     #[inline(always)]
     fn compact(flags: &[u64], idx: &mut [u32; IDX_LEN]) -> usize {
         // SAFETY: only the AVX2 and AVX-512 kernel variants use this type, and they are selected
-        // after `avx2_fma()` / `avx512()` confirmed the CPU features (both include AVX2).
+        // after `avx2_fma()` / `avx512()` confirmed the CPU features (both include AVX2 and
+        // POPCNT).
         unsafe { compact_avx2(flags, idx) }
     }
 }
@@ -477,7 +480,7 @@ unsafe fn compact_avx2(flags: &[u64], idx: &mut [u32; IDX_LEN]) -> usize {
     count
 }
 
-/// Neurons per block of the branch-free LIF kernel (its flags live on the stack).
+/// Neurons per block of the branch-free LIF kernels (their buffers: [`LifScratch`]).
 pub(crate) const BLOCK: usize = 256;
 
 impl NeuronType for Lif {
@@ -554,7 +557,8 @@ impl NeuronType for Lif {
     }
 }
 
-/// True when the CPU has AVX2, FMA and POPCNT (cached by the standard library after the first call).
+/// True when the CPU has AVX2, FMA and POPCNT (cached by the standard library after the first
+/// call).
 #[cfg(target_arch = "x86_64")]
 #[inline]
 fn avx2_fma() -> bool {
@@ -920,6 +924,10 @@ mod tests {
                 // SAFETY: guarded by the feature check
                 variants.push(("avx2", |l, dt, j, st, o| unsafe {
                     l.step_avx2(dt, j, st, o)
+                }));
+                // the auto-vectorised block with the x86 compaction (what the AVX-512 build runs)
+                variants.push(("x86 compaction", |l, dt, j, st, o| {
+                    l.step_impl::<X86Compact>(dt, j, st, o)
                 }));
             }
             if avx512() {
