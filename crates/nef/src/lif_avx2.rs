@@ -63,11 +63,7 @@ impl<const D: usize> Currents for Encoded<'_, D> {
     }
     #[inline(always)]
     fn j1(&self, i: usize) -> f64 {
-        let mut acc = 0.0;
-        for k in 0..D {
-            acc += self.cols[k][i] * self.u[k];
-        }
-        self.bias[i] + acc
+        crate::neurons::encoded_current(self.bias, &self.cols, &self.u, i)
     }
 }
 

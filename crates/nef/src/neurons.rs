@@ -712,6 +712,22 @@ impl Lif {
     }
 }
 
+/// J of neuron `i`: `bias + (((0 + e_0 u_0) + e_1 u_1) + …)`, the order of [`encode`] (every
+/// fused kernel forms J through this, so they give the same bits).
+#[inline(always)]
+pub(crate) fn encoded_current<const D: usize>(
+    bias: &[f64],
+    cols: &[&[f64]; D],
+    u: &[f64; D],
+    i: usize,
+) -> f64 {
+    let mut acc = 0.0;
+    for k in 0..D {
+        acc += cols[k][i] * u[k];
+    }
+    bias[i] + acc
+}
+
 /// The fused kernel for D dimensions: J = bias + Σ_k e_k u_k in the order of [`encode`].
 #[inline(always)]
 fn fused<C: Compact, const D: usize>(
@@ -725,18 +741,7 @@ fn fused<C: Compact, const D: usize>(
     let n = bias.len();
     let uu: [f64; D] = u.try_into().expect("input of size D");
     let cols: [&[f64]; D] = std::array::from_fn(|k| &enc_t[k * n..(k + 1) * n]);
-    c.run::<C>(
-        n,
-        |i| {
-            let mut acc = 0.0;
-            for k in 0..D {
-                acc += cols[k][i] * uu[k];
-            }
-            bias[i] + acc
-        },
-        state,
-        out,
-    );
+    c.run::<C>(n, |i| encoded_current(bias, &cols, &uu, i), state, out);
 }
 
 /// Non-spiking LIF rate neuron (Nengo's `LIFRate`): output = rate(J) in Hz.

@@ -417,14 +417,14 @@ impl Simulator {
         Self::assemble(model, threads)
     }
 
-    fn make_pool(threads: Option<usize>) -> Result<Option<Arc<rayon::ThreadPool>>, BuildError> {
+    fn make_pool(threads: Option<usize>) -> Result<Option<rayon::ThreadPool>, BuildError> {
         match threads {
             Some(0) => Err(zero_threads()),
             Some(1) => Ok(None),
             t => rayon::ThreadPoolBuilder::new()
                 .num_threads(t.unwrap_or(0))
                 .build()
-                .map(|p| Some(Arc::new(p)))
+                .map(Some)
                 .map_err(|e| BuildError::InvalidParameter {
                     object: "simulator".into(),
                     field: "threads".into(),
