@@ -375,6 +375,14 @@ fn build_ensemble(e: &Ensemble, name: String, seed: u64) -> Result<BuiltEnsemble
         }
         NeuronModel::Neural(t) => t.clone(),
     };
+    if let Err((field, value, allowed)) = neuron.check_parameters() {
+        return Err(invalid(
+            obj,
+            &format!("neuron_type {}: {field}", neuron.name()),
+            value,
+            allowed,
+        ));
+    }
     let n = e.n_neurons;
     if n == 0 {
         return Err(invalid(obj, "n_neurons", 0, ">= 1"));

@@ -22,6 +22,7 @@ pub mod cache;
 pub mod dists;
 pub mod error;
 pub mod fastmath;
+mod hot;
 #[cfg(target_arch = "x86_64")]
 mod lif_avx2;
 pub mod network;

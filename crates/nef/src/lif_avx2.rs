@@ -67,17 +67,18 @@ impl<const D: usize> Currents for Encoded<'_, D> {
     }
 }
 
-/// Appends the lanes of the 4-bit `mask` plus `base` at `list[*count..]` (always stores 4).
+/// Appends the lanes of the 4-bit `mask` plus the 4 lanes of `base` (all the same index) at
+/// `list[*count..]` (always stores 4).
 ///
 /// # Safety
 /// AVX2 is available and `*count + 4 <= list.len()`.
 #[inline(always)]
-unsafe fn push_lanes(list: &mut [u32], count: &mut usize, mask: i32, base: usize) {
+unsafe fn push_lanes(list: &mut [u32], count: &mut usize, mask: i32, base: __m128i) {
     debug_assert!(*count + 4 <= list.len());
     // SAFETY: the caller guarantees room for a 4-lane store at *count
     unsafe {
         let lanes = _mm_loadu_si128(LANES4[mask as usize].as_ptr().cast());
-        let ids = _mm_add_epi32(lanes, _mm_set1_epi32(base as i32));
+        let ids = _mm_add_epi32(lanes, base);
         _mm_storeu_si128(list.as_mut_ptr().add(*count).cast(), ids);
     }
     *count += mask.count_ones() as usize;
@@ -97,11 +98,9 @@ impl LifStep {
         out: &mut StepOutput,
     ) {
         debug_assert!(self.small);
-        let StepOutput {
-            spiked, scratch, ..
-        } = out;
+        let spiked = &mut out.spiked;
         spiked.clear();
-        let sc = scratch.get_or_insert_with(LifScratch::new);
+        let mut sc = crate::neurons::take_scratch();
         let LifScratch {
             js,
             idx,
@@ -111,45 +110,61 @@ impl LifStep {
             gj,
             gr,
             ..
-        } = &mut **sc;
+        } = &mut *sc;
         let (vs, rs) = (&mut state.voltage[..n], &mut state.refractory_time[..n]);
         let dt = _mm256_set1_pd(self.dt);
+        let whole_max = _mm256_set1_pd(self.whole_rn_max);
         let k_full = _mm256_set1_pd(self.k_full);
         let neg_zero = _mm256_set1_pd(-0.0);
         let one = _mm256_set1_pd(1.0);
         let min_v = _mm256_set1_pd(self.min_voltage);
-        let zero = _mm256_setzero_pd();
-        let all = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
         for (b, (vb, rb)) in vs.chunks_mut(BLOCK).zip(rs.chunks_mut(BLOCK)).enumerate() {
             let start = b * BLOCK;
             let m = vb.len();
             let m4 = m & !3;
             let (mut count, mut partials) = (0usize, 0usize);
+            let mut base = _mm_setzero_si128();
             let mut i = 0;
+            // J of the block first, into js (L1): a short, independent chain per group, so the
+            // loads of the encoders overlap; the step below then starts from an L1 load
+            while i < m4 {
+                // SAFETY: i + 4 <= m4 <= m, the block's length (and js's)
+                unsafe { _mm256_storeu_pd(js.as_mut_ptr().add(i), src.j4(start + i)) };
+                i += 4;
+            }
+            i = 0;
             while i < m4 {
                 // SAFETY: i + 4 <= m4 <= m, the block's length (and js's); count, partials <= i,
                 // so the 4-lane index stores end inside idx/pidx (IDX_LEN >= BLOCK + 4).
                 unsafe {
-                    let j = src.j4(start + i);
+                    let j = _mm256_loadu_pd(js.as_ptr().add(i));
                     let vp = vb.as_mut_ptr().add(i);
                     let rp = rb.as_mut_ptr().add(i);
-                    let v = _mm256_loadu_pd(vp);
+                    let mut v = _mm256_loadu_pd(vp);
+                    // hide from LLVM that v is the value at vp: otherwise the blend below plus
+                    // the store becomes a masked store (vmaskmovpd), microcoded and slow on AMD
+                    std::arch::asm!("/* {0} */", inout(ymm_reg) v, options(pure, nomem, nostack));
                     let rn = _mm256_sub_pd(_mm256_loadu_pd(rp), dt);
-                    let d = _mm256_sub_pd(dt, rn); // step_one's Δ = clamp(d, 0, dt)
-                    let whole = _mm256_cmp_pd::<_CMP_GE_OQ>(d, dt);
-                    let frozen = _mm256_cmp_pd::<_CMP_LE_OQ>(d, zero);
-                    let partial = _mm256_andnot_pd(_mm256_or_pd(whole, frozen), all);
+                    // step_one's Δ = clamp(dt − rn, 0, dt) is dt exactly when rn <= whole_rn_max
+                    // and 0 exactly when rn >= dt (a difference of doubles is 0 only if they are
+                    // equal); anything else, NaN included, is a partial step
+                    let whole = _mm256_cmp_pd::<_CMP_LE_OQ>(rn, whole_max);
+                    let frozen = _mm256_cmp_pd::<_CMP_GE_OQ>(rn, dt);
+                    let settled = _mm256_or_pd(whole, frozen);
                     let em1 = _mm256_blendv_pd(neg_zero, k_full, whole);
                     let vv = _mm256_sub_pd(v, _mm256_mul_pd(_mm256_sub_pd(j, v), em1));
-                    let spike = _mm256_andnot_pd(partial, _mm256_cmp_pd::<_CMP_GT_OQ>(vv, one));
-                    let below = _mm256_cmp_pd::<_CMP_LT_OQ>(vv, min_v);
-                    let clamp = _mm256_andnot_pd(_mm256_or_pd(spike, partial), below);
-                    let v_new = _mm256_blendv_pd(_mm256_blendv_pd(vv, v, partial), min_v, clamp);
+                    // max(min_v, vv) is `if vv < min_v { min_v } else { vv }` bit for bit (NaN
+                    // and −0 included); a spiking lane keeps vv > 1 > min_voltage for
+                    // finish_spikes; a partial lane keeps v for the gathered pass
+                    let v_new = _mm256_blendv_pd(v, _mm256_max_pd(min_v, vv), settled);
                     _mm256_storeu_pd(vp, v_new);
                     _mm256_storeu_pd(rp, rn);
-                    _mm256_storeu_pd(js.as_mut_ptr().add(i), j);
-                    push_lanes(idx, &mut count, _mm256_movemask_pd(spike), i);
-                    push_lanes(pidx, &mut partials, _mm256_movemask_pd(partial), i);
+                    let settled_bits = _mm256_movemask_pd(settled);
+                    let spike_bits =
+                        _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(vv, one)) & settled_bits;
+                    push_lanes(idx, &mut count, spike_bits, base);
+                    push_lanes(pidx, &mut partials, settled_bits ^ 0xf, base);
+                    base = _mm_add_epi32(base, _mm_set1_epi32(4));
                 }
                 i += 4;
             }
@@ -210,5 +225,6 @@ impl LifStep {
                 }
             }
         }
+        crate::neurons::put_scratch(sc);
     }
 }

@@ -20,8 +20,22 @@ pub struct StepOutput {
     pub spiked: Vec<u32>,
     /// Rates in Hz for non-spiking models (empty for spiking ones).
     pub rates: Vec<f64>,
-    /// The LIF kernel's per-block buffers, kept between steps (not zeroed for every call).
-    pub(crate) scratch: Option<Box<LifScratch>>,
+}
+
+thread_local! {
+    /// The LIF kernels' block buffers, one set per thread (kept between calls, not zeroed for
+    /// every call): whichever ensemble a thread steps next, they are still in its L1/L2.
+    static SCRATCH: std::cell::Cell<Option<Box<LifScratch>>> = const { std::cell::Cell::new(None) };
+}
+
+/// This thread's kernel buffers, taken out (or new); give them back with [`put_scratch`].
+pub(crate) fn take_scratch() -> Box<LifScratch> {
+    SCRATCH.with(|c| c.take()).unwrap_or_else(LifScratch::new)
+}
+
+/// Returns the buffers taken with [`take_scratch`] for the next call on this thread.
+pub(crate) fn put_scratch(sc: Box<LifScratch>) {
+    SCRATCH.with(|c| c.set(Some(sc)));
 }
 
 /// Buffers of one block of the branch-free LIF kernels (see [`LifStep::run`]; `pidx`, `midx`
@@ -71,6 +85,11 @@ pub trait NeuronType: Send + Sync + Debug {
         for x in j.iter_mut() {
             *x = self.rate(*x);
         }
+    }
+    /// Checks the model's own parameters: `Err((field, value, allowed range))` for the first bad
+    /// one. The builder reports it with the ensemble's name.
+    fn check_parameters(&self) -> Result<(), (&'static str, f64, &'static str)> {
+        Ok(())
     }
     /// Exclusive upper bound on `max_rates` in Hz, if any (LIF: 1/τ_ref).
     fn max_rate_limit_hz(&self) -> Option<f64> {
@@ -152,6 +171,25 @@ pub fn lif_rate(j: f64, tau_rc: f64, tau_ref: f64) -> f64 {
     }
 }
 
+/// The LIF family's parameter ranges (shared by [`Lif`], [`LifRate`] and other LIF variants):
+/// τ_rc finite > 0 s, τ_ref finite >= 0 s, amplitude finite > 0.
+pub fn check_lif_parameters(
+    tau_rc: f64,
+    tau_ref: f64,
+    amplitude: f64,
+) -> Result<(), (&'static str, f64, &'static str)> {
+    if !(tau_rc.is_finite() && tau_rc > 0.0) {
+        return Err(("tau_rc", tau_rc, "finite, > 0 s"));
+    }
+    if !(tau_ref.is_finite() && tau_ref >= 0.0) {
+        return Err(("tau_ref", tau_ref, "finite, >= 0 s"));
+    }
+    if !(amplitude.is_finite() && amplitude > 0.0) {
+        return Err(("amplitude", amplitude, "finite, > 0"));
+    }
+    Ok(())
+}
+
 /// Nengo's analytic LIF gain/bias (note A.1): `z = 1/(1 − exp((τ_ref − 1/m)/τ_rc))`,
 /// `gain = (1 − z)/(c − 1)`, `bias = 1 − gain·c`.
 pub fn lif_gain_bias(max_rate_hz: f64, intercept: f64, tau_rc: f64, tau_ref: f64) -> (f64, f64) {
@@ -203,6 +241,9 @@ pub(crate) struct LifStep {
     pub(crate) min_voltage: f64,
     /// `expm1(−dt/τ_rc)`: the factor of a whole, non-refractory step.
     pub(crate) k_full: f64,
+    /// The largest `rn` (refractory time after subtracting dt, s) with `dt − rn >= dt` in
+    /// doubles: the step is whole exactly when `rn <= whole_rn_max`.
+    pub(crate) whole_rn_max: f64,
     /// True when `dt/τ_rc ≤ SMALL_ARG_MAX`, so every partial-step argument is in the polynomial's
     /// range and the branch-free kernel applies.
     pub(crate) small: bool,
@@ -218,8 +259,23 @@ impl Lif {
             tau_ref: self.tau_ref,
             min_voltage: self.min_voltage,
             k_full: (-dt / self.tau_rc).exp_m1(),
+            whole_rn_max: whole_rn_max(dt),
             small: dt * inv_tau_rc <= crate::fastmath::SMALL_ARG_MAX,
         }
+    }
+}
+
+/// The largest double `x` with `dt − x >= dt` (rounded to nearest), for finite `dt > 0`.
+///
+/// With `g = dt − pred(dt)` (exact) the difference rounds back to `dt` for `x < g/2`, the tie
+/// `x = g/2` goes to the even neighbour, and anything above rounds down; so the answer is `g/2` or
+/// the double just below it. (`whole_rn_max_by_search` in the tests checks this by bisection.)
+pub(crate) fn whole_rn_max(dt: f64) -> f64 {
+    let half_gap = (dt - dt.next_down()) / 2.0;
+    if dt - half_gap >= dt {
+        half_gap
+    } else {
+        half_gap.next_down()
     }
 }
 
@@ -371,7 +427,7 @@ impl LifStep {
             }
             return;
         }
-        let sc = out.scratch.get_or_insert_with(LifScratch::new);
+        let mut sc = take_scratch();
         let LifScratch {
             flags,
             js,
@@ -379,7 +435,7 @@ impl LifStep {
             gv,
             gj,
             ..
-        } = &mut **sc;
+        } = &mut *sc;
         for (b, (vb, rb)) in vs.chunks_mut(BLOCK).zip(rs.chunks_mut(BLOCK)).enumerate() {
             let start = b * BLOCK;
             let m = vb.len();
@@ -389,6 +445,7 @@ impl LifStep {
             out.spiked
                 .extend(idx[..count].iter().map(|&i| start as u32 + i));
         }
+        put_scratch(sc);
     }
 }
 
@@ -489,6 +546,15 @@ impl NeuronType for Lif {
             "LIF(tau_rc={}, tau_ref={}, min_voltage={}, amplitude={})",
             self.tau_rc, self.tau_ref, self.min_voltage, self.amplitude
         )
+    }
+    fn check_parameters(&self) -> Result<(), (&'static str, f64, &'static str)> {
+        check_lif_parameters(self.tau_rc, self.tau_ref, self.amplitude)?;
+        // at or above the threshold the clamp would hold every neuron spiking (and the AVX2
+        // kernel relies on min_voltage < 1)
+        if !(self.min_voltage.is_finite() && self.min_voltage < 1.0) {
+            return Err(("min_voltage", self.min_voltage, "finite, < 1"));
+        }
+        Ok(())
     }
     fn is_spiking(&self) -> bool {
         true
@@ -772,6 +838,9 @@ impl NeuronType for LifRate {
             self.tau_rc, self.tau_ref, self.amplitude
         )
     }
+    fn check_parameters(&self) -> Result<(), (&'static str, f64, &'static str)> {
+        check_lif_parameters(self.tau_rc, self.tau_ref, self.amplitude)
+    }
     fn is_spiking(&self) -> bool {
         false
     }
@@ -898,7 +967,17 @@ mod tests {
                 }
             })
             .collect();
-        let r0: Vec<f64> = (0..n).map(|_| rng.random_range(-0.001..0.003)).collect();
+        let mut r0: Vec<f64> = (0..n).map(|_| rng.random_range(-0.001..0.003)).collect();
+        // refractory times whose first `r − dt` lands on or just beside the edges of the whole
+        // (rn = 0) and frozen (rn = dt) tests, and a voltage exactly at min_voltage
+        let edges = [dt, 2.0 * dt];
+        for (k, &e) in edges.iter().enumerate() {
+            for (m, r) in [e.next_down(), e, e.next_up()].into_iter().enumerate() {
+                r0[5 + 11 * (3 * k + m)] = r;
+            }
+        }
+        let mut v0 = v0;
+        v0[3] = lif.min_voltage;
         let currents: Vec<Vec<f64>> = (0..300)
             .map(|_| (0..n).map(|_| rng.random_range(-3.0..40.0)).collect())
             .collect();
@@ -965,6 +1044,55 @@ mod tests {
             );
         }
         assert!(ref_spikes.iter().map(Vec::len).sum::<usize>() > 10_000);
+    }
+
+    /// The kernels' whole / frozen tests on `rn` (`rn <= whole_rn_max`, `rn >= dt`) are
+    /// `step_one`'s `clamp(dt − rn, 0, dt) == dt` / `== 0` for every double, edges included.
+    #[test]
+    fn whole_and_frozen_tests_on_rn_match_the_clamped_step() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for dt in [0.001, 0.0005, 1.0 / 1024.0, 0.01, 1e-4, 0.1, 3.0e-3] {
+            let h = whole_rn_max(dt);
+            // the closed form against a bisection over the bit patterns of [0, dt]
+            let (mut lo, mut hi) = (0u64, dt.to_bits());
+            while hi - lo > 1 {
+                let mid = lo + (hi - lo) / 2;
+                if dt - f64::from_bits(mid) >= dt {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            assert_eq!(h.to_bits(), lo, "dt = {dt}");
+            let mut xs = vec![
+                0.0,
+                -0.0,
+                f64::NAN,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::MIN_POSITIVE,
+                5e-324,
+                -5e-324,
+                dt,
+                -dt,
+                2.0 * dt,
+            ];
+            for x in [h, dt] {
+                let (mut up, mut down) = (x, x);
+                for _ in 0..4 {
+                    up = up.next_up();
+                    down = down.next_down();
+                    xs.extend([up, down]);
+                }
+            }
+            xs.extend((0..20_000).map(|_| rng.random_range(-2.0 * dt..3.0 * dt)));
+            for rn in xs {
+                let delta = (dt - rn).clamp(0.0, dt);
+                assert_eq!(rn <= h, delta == dt, "whole, dt {dt}, rn {rn:e}");
+                assert_eq!(rn >= dt, delta == 0.0, "frozen, dt {dt}, rn {rn:e}");
+            }
+        }
     }
 
     /// With dt/τ_rc beyond the polynomials' range every neuron takes `step_one` (the C library's

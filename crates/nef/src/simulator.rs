@@ -10,6 +10,14 @@
 //! 3. every filtered connection updates its state from this step's value: `X ← a·X + (1 − a)·u`;
 //! 4. probes record (a filtered probe records its state before its own update, like Nengo).
 //!
+//! How the work is split (same results as the order above): each neural ensemble is one task
+//! of the parallel loop of its level that also does the parts of steps 1 and 3 that are its
+//! own: for an ensemble of level 0 (no `synapse=None` input), resetting its inputs and adding
+//! its incoming filtered connections; for every ensemble, updating the filters of its outgoing
+//! decoded connections. The filter states are double-buffered (read from `filt`, written to
+//! `filt_next`, swapped at the end of the step), so a task never sees a state of this step.
+//! The rest (nodes, Direct ensembles, connections from them) runs on the calling thread.
+//!
 //! Determinism: every sum runs in a fixed order inside one task, so the bits do not depend on the
 //! thread count.
 
@@ -153,29 +161,38 @@ pub struct SimCounters {
 }
 
 struct EnsState {
-    /// Scaled encoders, dimension-major (d × n), for the contiguous encode loop.
-    enc_t: Vec<f64>,
+    /// Where in `Simulator::hot` the scaled encoders (dimension-major, d × n, for the
+    /// contiguous encode loop), the biases and the merged decoders (`dec_width` per row) are.
+    enc_t: std::ops::Range<usize>,
+    bias: std::ops::Range<usize>,
+    dec_w: std::ops::Range<usize>,
     input: Vec<f64>,
     neuron_in: Vec<f64>,
     current: Vec<f64>,
     state: NeuronState,
     out: StepOutput,
     record_current: bool,
-    /// The distinct decoder columns of every decoded connection and probe from this ensemble
-    /// side by side (row-major `n × dec_width`, rows padded to a multiple of 4; see
-    /// [`merge_decoders`]): one pass over the spikes decodes them all, right after the step.
-    dec_w: Vec<f64>,
+    /// Row length of the merged decoders: the distinct decoder columns of every decoded
+    /// connection and probe from this ensemble side by side (row-major `n × dec_width`, rows
+    /// padded to a multiple of 4; see [`merge_decoders`]): one pass over the spikes decodes
+    /// them all, right after the step.
     dec_width: usize,
     /// This step's decoded values (`dec_width`), already multiplied by the spike height.
     dec_val: Vec<f64>,
 }
 
 struct ConnState {
-    /// Decoded sources: per output component, (column of the pre ensemble's `dec_val`, factor).
-    dec: Vec<(usize, f64)>,
     value: Vec<f64>,
-    filt: Vec<f64>,
     scratch: Vec<f64>,
+}
+
+/// A vector of `n` zeros with at least a cache line of spare capacity after them: small vectors
+/// written by the tasks of a parallel loop then never share a cache line with each other
+/// (false sharing between the cores), whatever the allocator puts next to them.
+fn padded_zeros<T: Copy + Default>(n: usize) -> Vec<T> {
+    let mut v = Vec::with_capacity(n + 64usize.div_ceil(std::mem::size_of::<T>().max(1)));
+    v.resize(n, T::default());
+    v
 }
 
 struct ProbeState {
@@ -194,16 +211,35 @@ pub struct Simulator {
     team: crate::team::Team,
     n_steps: u64,
     ens: Vec<EnsState>,
+    /// The read-only arrays of every ensemble's step in one allocation (see `crate::hot`).
+    hot: crate::hot::HotArrays,
     node_in: Vec<Vec<f64>>,
     node_out: Vec<Vec<f64>>,
     conns: Vec<ConnState>,
+    /// Decoded connections: per output component, (column of the pre ensemble's `dec_val`,
+    /// factor); empty for the others.
+    conn_dec: Vec<Vec<(usize, f64)>>,
+    /// Filter state of each connection (empty for unfiltered ones), as of the end of the last
+    /// step; only read during a step.
+    filt: Vec<Vec<f64>>,
+    /// The filter states this step writes (swapped with `filt` at its end).
+    filt_next: Vec<Vec<f64>>,
     probes: Vec<ProbeState>,
-    /// per level: nodes, ensembles, unfiltered connections whose pre is in the level
+    /// per level: nodes, neural ensembles, unfiltered connections whose pre is in the level
     plan: Vec<(Vec<usize>, Vec<usize>, Vec<usize>)>,
-    ens_level: Vec<usize>,
-    filtered: Vec<usize>,
-    /// Rough cost of the filtered-connection updates of one step (values + 64 per function).
-    filtered_work: usize,
+    /// Per ensemble: its inputs are reset and its filtered inputs added inside its own task.
+    own_inputs: Vec<bool>,
+    /// Per ensemble: the filtered connections into it, ascending (used when `own_inputs`).
+    incoming: Vec<Vec<usize>>,
+    /// Per ensemble: the filtered decoded connections out of it, ascending (updated by its task).
+    outgoing: Vec<Vec<usize>>,
+    /// Filtered connections added into their sinks on the calling thread (sink not `own_inputs`).
+    serial_sums: Vec<usize>,
+    /// Per level: filtered connections from its nodes and Direct ensembles, updated on the
+    /// calling thread while the helpers start on the level's ensemble loop.
+    side_updates: Vec<Vec<usize>>,
+    /// Filtered connections from neuron outputs, updated on the calling thread after the loops.
+    serial_updates: Vec<usize>,
     parallel: bool,
     counters: SimCounters,
     fanout: Vec<u64>,
@@ -279,10 +315,6 @@ fn merge_decoders(n: usize, parts: &[(usize, &[f64])]) -> MergedDecoders {
         maps,
     }
 }
-
-/// Below this much filtered-connection work per step (see `Simulator::filtered_work`) the
-/// updates run on one thread: a parallel region costs more than a few hundred small updates.
-const PAR_FILTER_WORK: usize = 8192;
 
 /// Sums the decoder rows of the spiking neurons (or weights · rates), times the spike height.
 #[inline]
@@ -456,6 +488,7 @@ impl Simulator {
                 obj_level[o] = l;
             }
         }
+        let neural = |e: usize| model.ensembles[e].neuron.is_some();
         let mut plan: Vec<(Vec<usize>, Vec<usize>, Vec<usize>)> = model
             .levels
             .iter()
@@ -465,11 +498,22 @@ impl Simulator {
                     .filter(|&&o| o >= n_ens)
                     .map(|&o| o - n_ens)
                     .collect();
-                let ens = objs.iter().copied().filter(|&o| o < n_ens).collect();
+                // Direct ensembles have nothing to step: their value is their input
+                let ens = objs
+                    .iter()
+                    .copied()
+                    .filter(|&o| o < n_ens && neural(o))
+                    .collect();
                 (nodes, ens, Vec::new())
             })
             .collect();
-        let mut filtered = Vec::new();
+        // an ensemble of level 0 has no synapse=None input, so all of its input is the sum of
+        // its filtered connections, which its task can form itself
+        let own_inputs: Vec<bool> = (0..n_ens).map(|e| neural(e) && obj_level[e] == 0).collect();
+        let mut incoming = vec![Vec::new(); n_ens];
+        let mut outgoing = vec![Vec::new(); n_ens];
+        let (mut serial_sums, mut serial_updates) = (Vec::new(), Vec::new());
+        let mut side_updates = vec![Vec::new(); plan.len()];
         let mut fanout = vec![0u64; n_ens];
         for (ci, c) in model.connections.iter().enumerate() {
             let pre_obj = match &c.source {
@@ -479,36 +523,47 @@ impl Simulator {
                 }
                 Source::Value { signal, .. } => signal_object(signal, n_ens),
             };
-            if c.filter_a.is_some() {
-                filtered.push(ci);
-            } else {
+            if c.filter_a.is_none() {
                 plan[obj_level[pre_obj]].2.push(ci);
+                continue;
+            }
+            let sink_ens = match &c.sink {
+                Sink::EnsembleIn(e, _) | Sink::NeuronsIn(e, _) | Sink::Currents(e) => Some(*e),
+                Sink::NodeIn(..) => None,
+            };
+            match sink_ens {
+                Some(e) if own_inputs[e] => incoming[e].push(ci),
+                _ => serial_sums.push(ci),
+            }
+            match &c.source {
+                Source::Decoded { ens, .. } => outgoing[*ens].push(ci),
+                // a node's output is final once its level's nodes ran, a Direct ensemble's
+                // value (its input) once its level starts: the update can run beside that
+                // level's ensemble loop
+                Source::Value {
+                    signal: Signal::NodeOut(_) | Signal::DirectEns(_),
+                    ..
+                } => side_updates[obj_level[pre_obj]].push(ci),
+                Source::Value { .. } => serial_updates.push(ci),
             }
         }
-        let filtered_work = filtered
-            .iter()
-            .map(|&ci| {
-                let c = &model.connections[ci];
-                let f = matches!(
-                    &c.source,
-                    Source::Value {
-                        function: Some(_),
-                        ..
-                    }
-                );
-                c.size_out + if f { 64 } else { 0 }
-            })
-            .sum();
         let mut sim = Simulator {
             ens: Vec::new(),
+            hot: crate::hot::HotArrays::with_capacity(0),
             node_in: Vec::new(),
             node_out: Vec::new(),
             conns: Vec::new(),
+            conn_dec: Vec::new(),
+            filt: Vec::new(),
+            filt_next: Vec::new(),
             probes: Vec::new(),
             plan,
-            ens_level: (0..n_ens).map(|e| obj_level[e]).collect(),
-            filtered,
-            filtered_work,
+            own_inputs,
+            incoming,
+            outgoing,
+            serial_sums,
+            side_updates,
+            serial_updates,
             parallel,
             counters: SimCounters::default(),
             fanout,
@@ -558,21 +613,30 @@ impl Simulator {
         };
         let conn_dec: Vec<_> = conn_part.iter().map(|&p| take_map(p)).collect();
         let probe_dec: Vec<_> = probe_part.iter().map(|&p| take_map(p)).collect();
+        let hot_len: usize = m
+            .ensembles
+            .iter()
+            .zip(&merged)
+            .map(|(e, md)| e.scaled_encoders.len() + e.bias.len() + md.weights.len())
+            .sum();
+        let mut hot = crate::hot::HotArrays::with_capacity(hot_len);
+        let mut put = |x: &[f64]| hot.push(x);
         self.ens = m
             .ensembles
             .iter()
             .zip(record_current)
             .zip(merged)
             .map(|((e, rc), md)| EnsState {
-                dec_w: md.weights,
-                dec_width: md.width,
-                dec_val: vec![0.0; md.width],
-                enc_t: crate::neurons::transpose_encoders(
+                enc_t: put(&crate::neurons::transpose_encoders(
                     &e.scaled_encoders,
                     e.n_neurons,
                     e.dimensions,
-                ),
-                input: vec![0.0; e.dimensions],
+                )),
+                bias: put(&e.bias),
+                dec_w: put(&md.weights),
+                dec_width: md.width,
+                dec_val: padded_zeros(md.width),
+                input: padded_zeros(e.dimensions),
                 neuron_in: if e.has_neuron_input {
                     vec![0.0; e.n_neurons]
                 } else {
@@ -588,6 +652,7 @@ impl Simulator {
                 record_current: rc,
             })
             .collect();
+        self.hot = hot;
         self.node_in = m.nodes.iter().map(|n| vec![0.0; n.size_in()]).collect();
         self.node_out = m
             .nodes
@@ -600,14 +665,20 @@ impl Simulator {
         self.conns = m
             .connections
             .iter()
-            .zip(conn_dec)
-            .map(|(c, dec)| ConnState {
-                dec,
+            .map(|c| ConnState {
                 value: vec![0.0; c.size_out],
-                filt: vec![0.0; c.size_out],
                 scratch: Vec::new(),
             })
             .collect();
+        self.conn_dec = conn_dec;
+        let filter_states = || -> Vec<Vec<f64>> {
+            m.connections
+                .iter()
+                .map(|c| padded_zeros(if c.filter_a.is_some() { c.size_out } else { 0 }))
+                .collect()
+        };
+        self.filt = filter_states();
+        self.filt_next = filter_states();
         self.probes = m
             .probes
             .iter()
@@ -734,20 +805,23 @@ impl Simulator {
             problem,
         };
 
-        // 1. reset accumulators, add filtered connection outputs (state from the previous step)
-        for e in &mut self.ens {
-            e.input.fill(0.0);
-            e.neuron_in.fill(0.0);
+        // 1. reset accumulators, add filtered connection outputs (state from the previous step);
+        //    the ensembles with `own_inputs` do this in their task (step_ensemble)
+        for (e, own) in self.ens.iter_mut().zip(&self.own_inputs) {
+            if !own {
+                e.input.fill(0.0);
+                e.neuron_in.fill(0.0);
+            }
         }
         for v in &mut self.node_in {
             v.fill(0.0);
         }
-        for &ci in &self.filtered {
-            let c = &model.connections[ci];
+        for &ci in &self.serial_sums {
+            let sink = &model.connections[ci].sink;
             add_to_sink(
                 &model,
-                &c.sink,
-                &self.conns[ci].filt,
+                sink,
+                &self.filt[ci],
                 &mut self.ens,
                 &mut self.node_in,
             );
@@ -784,65 +858,76 @@ impl Simulator {
                     }
                 }
             }
-            let step_ens = |(i, st): (usize, &mut EnsState)| {
-                let e = &model.ensembles[i];
-                if let Some(t) = &e.neuron {
-                    let extra = if e.has_neuron_input {
-                        Some(st.neuron_in.as_slice())
-                    } else {
-                        None
-                    };
-                    if st.record_current {
-                        crate::neurons::encode(
-                            &e.bias,
-                            &st.enc_t,
-                            &st.input,
-                            extra,
-                            &mut st.current,
-                        );
-                        t.step(dt, &st.current, &mut st.state, &mut st.out);
-                    } else {
-                        t.step_encoded(
-                            dt,
-                            &e.bias,
-                            &st.enc_t,
-                            &st.input,
-                            extra,
-                            &mut st.current,
-                            &mut st.state,
-                            &mut st.out,
-                        );
+            // the filter updates of step 3 that depend on this level's nodes and Direct
+            // ensembles only, run beside the ensemble loop
+            let side_error = std::cell::Cell::new(None::<SimError>);
+            let conns = crate::team::SharedMut(self.conns.as_mut_ptr());
+            let filt_next = crate::team::SharedMut(self.filt_next.as_mut_ptr());
+            let ens = crate::team::SharedMut(self.ens.as_mut_ptr());
+            let side = || {
+                for &ci in &self.side_updates[level] {
+                    let c = &model.connections[ci];
+                    let a = c.filter_a.expect("a filtered connection");
+                    // SAFETY: the tasks of the loop touch neither `conns` nor the next states of
+                    // connections from nodes and Direct ensembles, and the signals read here
+                    // (node outputs, Direct ensembles' inputs) are not written during it
+                    let (cs, next) = unsafe { (&mut *conns.at(ci), &mut *filt_next.at(ci)) };
+                    // SAFETY: only Direct ensembles are read (no task steps them)
+                    let ens_at = |e: usize| unsafe { &*ens.at(e) };
+                    if let Err(p) =
+                        compute_value(&model, ci, ens_at, &self.node_out, &self.conn_dec[ci], cs)
+                    {
+                        side_error.set(Some(bad(&c.name, p)));
+                        return;
                     }
-                    if st.dec_width > 0 {
-                        let h = t.amplitude() / dt;
-                        decode(&st.dec_w, st.dec_width, &st.out, h, &mut st.dec_val);
-                    }
+                    lowpass_update(a, &self.filt[ci], &cs.value, next);
                 }
             };
-            if !ens_ids.is_empty() {
-                let ens_level = &self.ens_level;
-                if self.parallel && ens_ids.len() > 1 {
-                    let ens = crate::team::SharedMut(self.ens.as_mut_ptr());
-                    self.team.run(ens_ids.len(), &|k| {
-                        let i = ens_ids[k];
-                        // SAFETY: `ens_ids` are distinct indices into `self.ens`, and the team
-                        // hands each k to one thread; `self.ens` outlives the loop.
-                        let st = unsafe { &mut *ens.at(i) };
-                        step_ens((i, st));
-                    });
+            if ens_ids.is_empty() {
+                side();
+            } else {
+                let task = EnsembleTask {
+                    model: &model,
+                    own_inputs: &self.own_inputs,
+                    incoming: &self.incoming,
+                    outgoing: &self.outgoing,
+                    filt: &self.filt,
+                    filt_next,
+                    dec: &self.conn_dec,
+                    hot: self.hot.as_slice(),
+                };
+                let run = |k: usize| {
+                    let i = ens_ids[k];
+                    // SAFETY: `ens_ids` are distinct indices into `self.ens`, and the team hands
+                    // each k to one thread; `self.ens` outlives the loop.
+                    let st = unsafe { &mut *ens.at(i) };
+                    // SAFETY: the connections in `outgoing[i]` have ensemble i as their only
+                    // pre, so no other task of this loop touches their next state; `filt` is
+                    // not written during the loop.
+                    unsafe { task.step_ensemble(i, st) };
+                };
+                if self.parallel {
+                    self.team.run_with(ens_ids.len(), &run, side);
                 } else {
-                    self.ens
-                        .iter_mut()
-                        .enumerate()
-                        .filter(|(i, _)| ens_level[*i] == level)
-                        .for_each(step_ens);
+                    side();
+                    (0..ens_ids.len()).for_each(run);
                 }
+            }
+            if let Some(e) = side_error.into_inner() {
+                return Err(e);
             }
             for &ci in unfiltered {
                 let c = &model.connections[ci];
                 let cs = &mut self.conns[ci];
-                compute_value(&model, ci, &self.ens, &self.node_out, cs)
-                    .map_err(|p| bad(&c.name, p))?;
+                compute_value(
+                    &model,
+                    ci,
+                    |e| &self.ens[e],
+                    &self.node_out,
+                    &self.conn_dec[ci],
+                    cs,
+                )
+                .map_err(|p| bad(&c.name, p))?;
                 add_to_sink(
                     &model,
                     &c.sink,
@@ -853,43 +938,25 @@ impl Simulator {
             }
         }
 
-        // 3. filtered connections update from this step's values
-        {
-            let ens = &self.ens;
-            let node_out = &self.node_out;
-            let update = |(ci, cs): (usize, &mut ConnState)| -> Result<(), SimError> {
-                let c = &model.connections[ci];
-                let Some(a) = c.filter_a else { return Ok(()) };
-                compute_value(&model, ci, ens, node_out, cs).map_err(|p| bad(&c.name, p))?;
-                let b = 1.0 - a;
-                for (x, u) in cs.filt.iter_mut().zip(&cs.value) {
-                    *x = a * *x + b * u;
-                }
-                Ok(())
-            };
-            if self.parallel && self.filtered_work > PAR_FILTER_WORK {
-                let conns = crate::team::SharedMut(self.conns.as_mut_ptr());
-                let first_error = std::sync::Mutex::new(None::<(usize, SimError)>);
-                self.team.run(self.conns.len(), &|ci| {
-                    // SAFETY: each connection index goes to one thread; `self.conns` outlives
-                    // the loop.
-                    let cs = unsafe { &mut *conns.at(ci) };
-                    if let Err(e) = update((ci, cs)) {
-                        let mut g = first_error.lock().unwrap_or_else(|p| p.into_inner());
-                        // the lowest connection index wins, whichever thread found it first
-                        if g.as_ref().is_none_or(|(c, _)| ci < *c) {
-                            *g = Some((ci, e));
-                        }
-                    }
-                });
-                let first = first_error.into_inner().unwrap_or_else(|p| p.into_inner());
-                if let Some((_, e)) = first {
-                    return Err(e);
-                }
-            } else {
-                self.conns.iter_mut().enumerate().try_for_each(update)?;
-            }
+        // 3. the filtered connections updated neither by an ensemble's task nor beside a loop
+        //    (those from neuron outputs) update from this step's values; then the new states
+        //    become current
+        for &ci in &self.serial_updates {
+            let c = &model.connections[ci];
+            let a = c.filter_a.expect("a filtered connection");
+            let cs = &mut self.conns[ci];
+            compute_value(
+                &model,
+                ci,
+                |e| &self.ens[e],
+                &self.node_out,
+                &self.conn_dec[ci],
+                cs,
+            )
+            .map_err(|p| bad(&c.name, p))?;
+            lowpass_update(a, &self.filt[ci], &cs.value, &mut self.filt_next[ci]);
         }
+        std::mem::swap(&mut self.filt, &mut self.filt_next);
 
         // 4. probes
         for (pi, p) in model.probes.iter().enumerate() {
@@ -906,7 +973,7 @@ impl Simulator {
                         &model,
                         s,
                         p.slice.clone(),
-                        &self.ens,
+                        |e| &self.ens[e],
                         &self.node_out,
                         &mut ps.scratch,
                     );
@@ -959,11 +1026,13 @@ impl Simulator {
     }
 }
 
-fn read_signal(
+/// `ens(e)` is ensemble e's state (a function, so a side job of a parallel loop can reach the
+/// ensembles it reads without borrowing the others).
+fn read_signal<'a>(
     model: &Model,
     s: &Signal,
     slice: std::ops::Range<usize>,
-    ens: &[EnsState],
+    ens: impl Fn(usize) -> &'a EnsState,
     node_out: &[Vec<f64>],
     dst: &mut Vec<f64>,
 ) {
@@ -974,7 +1043,7 @@ fn read_signal(
         }
         Signal::DirectEns(e) => {
             dst.clear();
-            dst.extend_from_slice(&ens[*e].input[slice]);
+            dst.extend_from_slice(&ens(*e).input[slice]);
         }
         Signal::Neurons(e) => {
             let h = model.ensembles[*e]
@@ -982,23 +1051,24 @@ fn read_signal(
                 .as_ref()
                 .map_or(0.0, |t| t.amplitude())
                 / model.dt;
-            neuron_vector(&ens[*e].out, h, slice, dst);
+            neuron_vector(&ens(*e).out, h, slice, dst);
         }
     }
 }
 
-fn compute_value(
+fn compute_value<'a>(
     model: &Model,
     ci: usize,
-    ens: &[EnsState],
+    ens: impl Fn(usize) -> &'a EnsState,
     node_out: &[Vec<f64>],
+    dec: &[(usize, f64)],
     cs: &mut ConnState,
 ) -> Result<(), String> {
     let c = &model.connections[ci];
     match &c.source {
         Source::Decoded { ens: e, .. } => {
-            let dv = &ens[*e].dec_val;
-            for (v, &(col, a)) in cs.value.iter_mut().zip(&cs.dec) {
+            let dv = &ens(*e).dec_val;
+            for (v, &(col, a)) in cs.value.iter_mut().zip(dec) {
                 *v = a * dv[col];
             }
         }
@@ -1031,25 +1101,123 @@ fn add_to_sink(
     node_in: &mut [Vec<f64>],
 ) {
     match sink {
-        Sink::EnsembleIn(e, r) => {
-            for (x, v) in ens[*e].input[r.clone()].iter_mut().zip(value) {
-                *x += v;
-            }
-        }
         Sink::NodeIn(n, r) => {
             for (x, v) in node_in[*n][r.clone()].iter_mut().zip(value) {
                 *x += v;
             }
         }
-        Sink::Currents(e) => {
-            for (x, v) in ens[*e].neuron_in.iter_mut().zip(value) {
+        Sink::EnsembleIn(e, _) | Sink::Currents(e) | Sink::NeuronsIn(e, _) => {
+            add_into_ensemble(model, sink, value, &mut ens[*e]);
+        }
+    }
+}
+
+/// [`add_to_sink`] for a sink in ensemble `st` (a node sink is ignored).
+fn add_into_ensemble(model: &Model, sink: &Sink, value: &[f64], st: &mut EnsState) {
+    match sink {
+        Sink::EnsembleIn(_, r) => {
+            for (x, v) in st.input[r.clone()].iter_mut().zip(value) {
+                *x += v;
+            }
+        }
+        Sink::Currents(_) => {
+            for (x, v) in st.neuron_in.iter_mut().zip(value) {
                 *x += v;
             }
         }
         Sink::NeuronsIn(e, r) => {
             let gain = &model.ensembles[*e].gain[r.clone()];
-            for ((x, v), g) in ens[*e].neuron_in[r.clone()].iter_mut().zip(value).zip(gain) {
+            for ((x, v), g) in st.neuron_in[r.clone()].iter_mut().zip(value).zip(gain) {
                 *x += g * v;
+            }
+        }
+        Sink::NodeIn(..) => {}
+    }
+}
+
+/// ZOH Lowpass step `X_next = a·X + (1 − a)·u`.
+#[inline]
+fn lowpass_update(a: f64, x: &[f64], u: &[f64], next: &mut [f64]) {
+    let b = 1.0 - a;
+    for ((n, x), u) in next.iter_mut().zip(x).zip(u) {
+        *n = a * *x + b * u;
+    }
+}
+
+/// What the task of one neural ensemble reads and writes (see the module docs).
+struct EnsembleTask<'a> {
+    model: &'a Model,
+    own_inputs: &'a [bool],
+    incoming: &'a [Vec<usize>],
+    outgoing: &'a [Vec<usize>],
+    filt: &'a [Vec<f64>],
+    filt_next: crate::team::SharedMut<Vec<f64>>,
+    /// `Simulator::hot`.
+    hot: &'a [f64],
+    /// Per connection: its decoded components (see `ConnState::dec`).
+    dec: &'a [Vec<(usize, f64)>],
+}
+
+impl EnsembleTask<'_> {
+    /// Ensemble `i`'s part of a step: its inputs (if `own_inputs`), encode + neuron step,
+    /// decode, and the filter updates of its outgoing decoded connections.
+    ///
+    /// # Safety
+    /// `st` is ensemble `i`'s state, and no other thread touches the `filt_next` entries of
+    /// `outgoing[i]` meanwhile (each connection has one pre).
+    unsafe fn step_ensemble(&self, i: usize, st: &mut EnsState) {
+        let model = self.model;
+        let dt = model.dt;
+        let e = &model.ensembles[i];
+        if self.own_inputs[i] {
+            st.input.fill(0.0);
+            st.neuron_in.fill(0.0);
+            for &ci in &self.incoming[i] {
+                add_into_ensemble(model, &model.connections[ci].sink, &self.filt[ci], st);
+            }
+        }
+        let Some(t) = &e.neuron else { return };
+        let extra = if e.has_neuron_input {
+            Some(st.neuron_in.as_slice())
+        } else {
+            None
+        };
+        let (bias, enc_t) = (&self.hot[st.bias.clone()], &self.hot[st.enc_t.clone()]);
+        if st.record_current {
+            crate::neurons::encode(bias, enc_t, &st.input, extra, &mut st.current);
+            t.step(dt, &st.current, &mut st.state, &mut st.out);
+        } else {
+            t.step_encoded(
+                dt,
+                bias,
+                enc_t,
+                &st.input,
+                extra,
+                &mut st.current,
+                &mut st.state,
+                &mut st.out,
+            );
+        }
+        if st.dec_width > 0 {
+            let h = t.amplitude() / dt;
+            decode(
+                &self.hot[st.dec_w.clone()],
+                st.dec_width,
+                &st.out,
+                h,
+                &mut st.dec_val,
+            );
+        }
+        for &ci in &self.outgoing[i] {
+            let a = model.connections[ci]
+                .filter_a
+                .expect("a filtered connection");
+            let b = 1.0 - a;
+            // SAFETY: the caller's guarantee: this task alone writes this entry
+            let next = unsafe { &mut *self.filt_next.at(ci) };
+            // the value a·dec_val goes straight into the filter (`lowpass_update`'s operations)
+            for ((n, x), &(col, f)) in next.iter_mut().zip(&self.filt[ci]).zip(&self.dec[ci]) {
+                *n = a * *x + b * (f * st.dec_val[col]);
             }
         }
     }

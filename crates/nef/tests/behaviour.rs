@@ -138,6 +138,43 @@ fn multi_ensemble_net() -> (Network, Vec<ProbeId>) {
         probes.push(net.probe(Probe::new(e.neurons(), ProbeAttr::Spikes)));
         prev = Some(e);
     }
+    // every kind of work of a step: a Direct ensemble and a function of it (updated beside the
+    // ensemble loop), an ensemble one synapse=None hop downstream (second level: its inputs are
+    // summed on the calling thread), a node fed from an ensemble, a neuron-output connection
+    let d = net.add_ensemble(Ensemble::direct(2).label("direct"));
+    net.connect(stim, d, Connection::new());
+    let late = net.add_ensemble(Ensemble::new(400, 2).label("late"));
+    net.connect(
+        d,
+        late,
+        Connection::new()
+            .function(2, |x| vec![x[0] * x[1], x[0] - x[1]])
+            .synapse(Synapse::None),
+    );
+    let e5 = prev.expect("six ensembles");
+    net.connect(e5, late, Connection::new().scale(0.5));
+    net.connect(
+        late,
+        late,
+        Connection::new().scale(0.2).synapse(Synapse::Lowpass(0.05)),
+    );
+    let sink = net.add_node(Node::passthrough(2).label("sink"));
+    net.connect(late, sink, Connection::new());
+    let w: Vec<Vec<f64>> = (0..2)
+        .map(|r| {
+            (0..500)
+                .map(|i| 1e-4 * ((i * (r + 3)) % 7) as f64 - 3e-4)
+                .collect()
+        })
+        .collect();
+    net.connect(
+        e5.neurons(),
+        late,
+        Connection::new().transform(Transform::dense(w)),
+    );
+    probes.push(net.probe(Probe::decoded(late)));
+    probes.push(net.probe(Probe::decoded(sink)));
+    probes.push(net.probe(Probe::new(late, ProbeAttr::Input)));
     (net, probes)
 }
 

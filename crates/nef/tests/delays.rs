@@ -109,3 +109,43 @@ fn ensemble_chain_has_one_step_per_filtered_hop() {
     let b1 = 1.0 - (-0.2f64).exp();
     assert!((v[4] - b1 * b1).abs() < 1e-15, "{v:?}");
 }
+
+#[test]
+fn spiking_ensemble_input_is_its_filtered_inputs_of_the_step_before() {
+    // stim -> a (LIF) -> b (LIF, Lowpass 10 ms, x0.7) and a constant -> b (Lowpass(0): a pure
+    // one-step delay). b's input in step k must be, by hand from a's probed decoded output u:
+    // x_k = e^{-dt/τ} x_{k-1} + (1 - e^{-dt/τ}) · 0.7 u_{k-1}, plus 0.1 from step 2 on; on one
+    // thread and on several (each ensemble's task forms its own inputs and updates the filters
+    // of its outgoing connections).
+    let mut net = Network::new();
+    let stim = net.add_node(Node::time(1, |t| vec![(9.0 * t).sin()]));
+    let a = net.add_ensemble(Ensemble::new(1200, 1).label("a"));
+    let b = net.add_ensemble(Ensemble::new(1200, 1).label("b"));
+    let c = net.add_node(Node::constant(vec![0.1]));
+    net.connect(stim, a, Connection::new());
+    net.connect(
+        a,
+        b,
+        Connection::new().scale(0.7).synapse(Synapse::Lowpass(0.01)),
+    );
+    net.connect(c, b, Connection::new().synapse(Synapse::Lowpass(0.0)));
+    let pa = net.probe(Probe::decoded(a));
+    let pb = net.probe(Probe::new(b, ProbeAttr::Input));
+    for threads in [1, 2] {
+        let mut sim = Simulator::with_options(&net, DT, 3, opts(threads)).unwrap();
+        sim.run_steps(300).unwrap();
+        let (u, input) = (sim.data(pa).column(0), sim.data(pb).column(0));
+        let fa = (-DT / 0.01f64).exp();
+        let mut x = 0.0;
+        for k in 0..300 {
+            let expected = x + if k >= 1 { 0.1 } else { 0.0 };
+            assert!(
+                (input[k] - expected).abs() <= 1e-12,
+                "threads {threads}, step {k}: input {} vs {expected}",
+                input[k]
+            );
+            x = fa * x + (1.0 - fa) * (0.7 * u[k]);
+        }
+        assert!(u.iter().any(|&v| v.abs() > 0.3), "a decodes its input");
+    }
+}

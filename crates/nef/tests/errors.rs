@@ -55,6 +55,49 @@ fn invalid_ensembles_are_named() {
 }
 
 #[test]
+fn invalid_neuron_parameters_are_named() {
+    let lif = |f: fn(&mut Lif)| {
+        let mut l = Lif::default();
+        f(&mut l);
+        Ensemble::new(10, 1).neuron_type(NeuronModel::neural(l))
+    };
+    let rate = |f: fn(&mut LifRate)| {
+        let mut l = LifRate::default();
+        f(&mut l);
+        Ensemble::new(10, 1).neuron_type(NeuronModel::neural(l))
+    };
+    let cases: Vec<(Ensemble, &str)> = vec![
+        (
+            lif(|l| l.tau_rc = 0.0),
+            "tau_rc = 0 is invalid (allowed: finite, > 0 s)",
+        ),
+        (lif(|l| l.tau_rc = f64::NAN), "tau_rc = NaN"),
+        (lif(|l| l.tau_ref = -0.001), "tau_ref = -0.001"),
+        (lif(|l| l.amplitude = f64::INFINITY), "amplitude = inf"),
+        (
+            lif(|l| l.min_voltage = 1.0),
+            "min_voltage = 1 is invalid (allowed: finite, < 1)",
+        ),
+        (
+            lif(|l| l.min_voltage = f64::NEG_INFINITY),
+            "min_voltage = -inf",
+        ),
+        (rate(|l| l.tau_rc = -0.02), "tau_rc = -0.02"),
+        (rate(|l| l.amplitude = 0.0), "amplitude = 0"),
+    ];
+    for (e, needle) in cases {
+        let msg = build_err(&one(e)).to_string();
+        assert!(
+            msg.contains("ensemble \"bad\"") && msg.contains(needle),
+            "{msg:?} lacks {needle:?}"
+        );
+    }
+    // in range: negative min_voltage (Nengo allows it) builds
+    let ok = lif(|l| l.min_voltage = -0.5);
+    assert!(Simulator::with_options(&one(ok), 0.001, 0, opts(1)).is_ok());
+}
+
+#[test]
 fn invalid_connections_are_named() {
     let mut net = Network::new();
     let a = net.add_ensemble(Ensemble::new(10, 2).label("a"));

@@ -48,6 +48,13 @@ impl NeuronType for LoihiLif {
             self.tau_rc, self.tau_ref, self.amplitude, self.dt
         )
     }
+    fn check_parameters(&self) -> Result<(), (&'static str, f64, &'static str)> {
+        nef::neurons::check_lif_parameters(self.tau_rc, self.tau_ref, self.amplitude)?;
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return Err(("dt", self.dt, "finite, > 0 s"));
+        }
+        Ok(())
+    }
     fn is_spiking(&self) -> bool {
         true
     }
