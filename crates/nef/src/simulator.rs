@@ -330,29 +330,53 @@ fn decode(weights: &[f64], width: usize, out: &StepOutput, height: f64, value: &
         }
         return;
     }
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is available (checked above)
+        unsafe { sum_rows_avx2(weights, width, &out.spiked, value) };
+    } else {
+        sum_rows_any(weights, width, &out.spiked, value);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    sum_rows_any(weights, width, &out.spiked, value);
+    for v in value.iter_mut() {
+        *v *= height;
+    }
+}
+
+/// [`sum_rows_any`] compiled for AVX2 (a row of 4 is one vector add instead of two).
+///
+/// # Safety
+/// The CPU has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sum_rows_avx2(weights: &[f64], width: usize, spiked: &[u32], value: &mut [f64]) {
+    sum_rows_any(weights, width, spiked, value);
+}
+
+/// Σ of the decoder rows of `spiked` into `value` (zeroed), for any row length `width`.
+#[inline(always)]
+fn sum_rows_any(weights: &[f64], width: usize, spiked: &[u32], value: &mut [f64]) {
     match width {
-        1 => sum_rows::<1>(weights, &out.spiked, value),
-        2 => sum_rows::<2>(weights, &out.spiked, value),
-        3 => sum_rows::<3>(weights, &out.spiked, value),
-        4 => sum_rows::<4>(weights, &out.spiked, value),
-        8 => sum_rows::<8>(weights, &out.spiked, value),
-        12 => sum_rows::<12>(weights, &out.spiked, value),
-        16 => sum_rows::<16>(weights, &out.spiked, value),
-        20 => sum_rows::<20>(weights, &out.spiked, value),
-        24 => sum_rows::<24>(weights, &out.spiked, value),
-        28 => sum_rows::<28>(weights, &out.spiked, value),
-        32 => sum_rows::<32>(weights, &out.spiked, value),
+        1 => sum_rows::<1>(weights, spiked, value),
+        2 => sum_rows::<2>(weights, spiked, value),
+        3 => sum_rows::<3>(weights, spiked, value),
+        4 => sum_rows::<4>(weights, spiked, value),
+        8 => sum_rows::<8>(weights, spiked, value),
+        12 => sum_rows::<12>(weights, spiked, value),
+        16 => sum_rows::<16>(weights, spiked, value),
+        20 => sum_rows::<20>(weights, spiked, value),
+        24 => sum_rows::<24>(weights, spiked, value),
+        28 => sum_rows::<28>(weights, spiked, value),
+        32 => sum_rows::<32>(weights, spiked, value),
         _ => {
-            for &i in &out.spiked {
+            for &i in spiked {
                 let row = &weights[i as usize * width..(i as usize + 1) * width];
                 for (v, w) in value.iter_mut().zip(row) {
                     *v += w;
                 }
             }
         }
-    }
-    for v in value.iter_mut() {
-        *v *= height;
     }
 }
 
@@ -859,8 +883,9 @@ impl Simulator {
                 }
             }
             // the filter updates of step 3 that depend on this level's nodes and Direct
-            // ensembles only, run beside the ensemble loop
-            let side_error = std::cell::Cell::new(None::<SimError>);
+            // ensembles only: one more item of the level's loop, the last one handed out, so
+            // it fills the gap of whichever thread runs out of ensembles first
+            let side_error = std::sync::Mutex::new(None::<SimError>);
             let conns = crate::team::SharedMut(self.conns.as_mut_ptr());
             let filt_next = crate::team::SharedMut(self.filt_next.as_mut_ptr());
             let ens = crate::team::SharedMut(self.ens.as_mut_ptr());
@@ -868,52 +893,51 @@ impl Simulator {
                 for &ci in &self.side_updates[level] {
                     let c = &model.connections[ci];
                     let a = c.filter_a.expect("a filtered connection");
-                    // SAFETY: the tasks of the loop touch neither `conns` nor the next states of
+                    // SAFETY: the ensemble tasks touch neither `conns` nor the next states of
                     // connections from nodes and Direct ensembles, and the signals read here
-                    // (node outputs, Direct ensembles' inputs) are not written during it
+                    // (node outputs, Direct ensembles' inputs) are not written during the loop
                     let (cs, next) = unsafe { (&mut *conns.at(ci), &mut *filt_next.at(ci)) };
                     // SAFETY: only Direct ensembles are read (no task steps them)
                     let ens_at = |e: usize| unsafe { &*ens.at(e) };
                     if let Err(p) =
                         compute_value(&model, ci, ens_at, &self.node_out, &self.conn_dec[ci], cs)
                     {
-                        side_error.set(Some(bad(&c.name, p)));
+                        let mut g = side_error.lock().unwrap_or_else(|p| p.into_inner());
+                        *g = Some(bad(&c.name, p));
                         return;
                     }
                     lowpass_update(a, &self.filt[ci], &cs.value, next);
                 }
             };
-            if ens_ids.is_empty() {
-                side();
+            let task = EnsembleTask {
+                model: &model,
+                own_inputs: &self.own_inputs,
+                incoming: &self.incoming,
+                outgoing: &self.outgoing,
+                filt: &self.filt,
+                filt_next,
+                dec: &self.conn_dec,
+                hot: self.hot.as_slice(),
+            };
+            let run = |k: usize| {
+                let Some(&i) = ens_ids.get(k) else {
+                    return side();
+                };
+                // SAFETY: `ens_ids` are distinct indices into `self.ens`, and the team hands each
+                // k to one thread; `self.ens` outlives the loop.
+                let st = unsafe { &mut *ens.at(i) };
+                // SAFETY: the connections in `outgoing[i]` have ensemble i as their only pre, so
+                // no other task of this loop touches their next state; `filt` is not written
+                // during the loop.
+                unsafe { task.step_ensemble(i, st) };
+            };
+            let items = ens_ids.len() + 1;
+            if self.parallel {
+                self.team.run(items, &run);
             } else {
-                let task = EnsembleTask {
-                    model: &model,
-                    own_inputs: &self.own_inputs,
-                    incoming: &self.incoming,
-                    outgoing: &self.outgoing,
-                    filt: &self.filt,
-                    filt_next,
-                    dec: &self.conn_dec,
-                    hot: self.hot.as_slice(),
-                };
-                let run = |k: usize| {
-                    let i = ens_ids[k];
-                    // SAFETY: `ens_ids` are distinct indices into `self.ens`, and the team hands
-                    // each k to one thread; `self.ens` outlives the loop.
-                    let st = unsafe { &mut *ens.at(i) };
-                    // SAFETY: the connections in `outgoing[i]` have ensemble i as their only
-                    // pre, so no other task of this loop touches their next state; `filt` is
-                    // not written during the loop.
-                    unsafe { task.step_ensemble(i, st) };
-                };
-                if self.parallel {
-                    self.team.run_with(ens_ids.len(), &run, side);
-                } else {
-                    side();
-                    (0..ens_ids.len()).for_each(run);
-                }
+                (0..items).for_each(run);
             }
-            if let Some(e) = side_error.into_inner() {
+            if let Some(e) = side_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
                 return Err(e);
             }
             for &ci in unfiltered {

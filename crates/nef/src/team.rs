@@ -84,18 +84,8 @@ impl Team {
 
     /// Runs `f(0..n)`, each index exactly once, on the team; returns when all are done.
     /// A panic in `f` is re-raised here.
-    #[cfg(test)]
     pub(crate) fn run(&self, n: usize, f: &(dyn Fn(usize) + Sync)) {
-        self.run_with(n, f, || {});
-    }
-
-    /// Runs `f(0..n)`, each index exactly once, on the team, and `side` on the calling thread
-    /// while the helpers start on the items (the caller joins them after it); returns when all
-    /// are done. Without helpers, `side` runs first. `side` must not touch what the items
-    /// touch. A panic in `f` is re-raised here.
-    pub(crate) fn run_with<S: FnOnce()>(&self, n: usize, f: &(dyn Fn(usize) + Sync), side: S) {
         if self.threads.is_empty() || n <= 1 {
-            side();
             (0..n).for_each(f);
             return;
         }
@@ -126,7 +116,6 @@ impl Team {
             }
         }
         let finish = Finish(s, &job);
-        side();
         work(&job);
         drop(finish);
         if job.panicked.load(SeqCst) {
@@ -244,26 +233,6 @@ mod tests {
                 });
             }
             assert!(hits.iter().all(|h| h.load(SeqCst) == 50), "n = {n}");
-        }
-    }
-
-    #[test]
-    fn the_side_job_runs_once_beside_the_items() {
-        let team = Team::new(2).unwrap();
-        for n in [0usize, 1, 5, 64] {
-            let hits: Vec<AtomicUsize> = (0..n).map(|_| AtomicUsize::new(0)).collect();
-            let sides = AtomicUsize::new(0);
-            team.run_with(
-                n,
-                &|i| {
-                    hits[i].fetch_add(1, SeqCst);
-                },
-                || {
-                    sides.fetch_add(1, SeqCst);
-                },
-            );
-            assert_eq!(sides.load(SeqCst), 1, "n = {n}");
-            assert!(hits.iter().all(|h| h.load(SeqCst) == 1), "n = {n}");
         }
     }
 

@@ -199,6 +199,36 @@ fn run_time_function_errors_name_node_and_step() {
 }
 
 #[test]
+fn a_bad_function_value_names_its_connection_and_step_on_any_thread_count() {
+    // the filter of a connection from a Direct ensemble is updated inside the parallel
+    // ensemble loop (as its last item); its error must still come out, named, at its step
+    let mut net = Network::new();
+    let stim = net.add_node(Node::time(1, |t| vec![t]));
+    let d = net.add_ensemble(Ensemble::direct(1).label("d"));
+    let a = net.add_ensemble(Ensemble::new(1500, 1).label("a"));
+    let b = net.add_ensemble(Ensemble::new(1500, 1).label("b"));
+    net.connect(stim, d, Connection::new().synapse(Synapse::None));
+    net.connect(
+        d,
+        a,
+        Connection::new()
+            .function(1, |x| vec![if x[0] > 0.0045 { f64::NAN } else { x[0] }])
+            .label("fragile"),
+    );
+    net.connect(a, b, Connection::new());
+    for threads in [1, 2] {
+        let mut sim = Simulator::with_options(&net, 0.001, 0, opts(threads)).unwrap();
+        match sim.run(0.02).unwrap_err() {
+            SimError::BadValue { object, step, .. } => {
+                assert!(object.contains("fragile"), "{object}");
+                assert_eq!(step, 5, "threads {threads}");
+            }
+            other => panic!("{other}"),
+        }
+    }
+}
+
+#[test]
 fn probe_attribute_must_exist() {
     let mut net = Network::new();
     let d = net.add_ensemble(Ensemble::direct(1).label("d"));
