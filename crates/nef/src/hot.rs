@@ -2,7 +2,7 @@
 //! all ensembles), in one allocation on transparent huge pages where Linux offers them.
 //!
 //! Why: a step touches every ensemble's arrays once; for the paper CPG (38 × 2000 neurons) on
-//! 4 KiB pages these are ~1200 pages per step, most of a common core's second-level TLB next
+//! 4 KiB pages these are ~1400 pages per step, most of a common core's second-level TLB next
 //! to the rest of the step's data. In one 2 MiB-aligned region advised `MADV_HUGEPAGE` they take
 //! a few TLB entries. The region is a fresh anonymous mapping: memory reused from the heap is
 //! already backed by small pages, and advice does not change those. Without THP (or off Linux,
