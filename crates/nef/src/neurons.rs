@@ -242,7 +242,8 @@ pub(crate) struct LifStep {
     /// `expm1(−dt/τ_rc)`: the factor of a whole, non-refractory step.
     pub(crate) k_full: f64,
     /// The largest `rn` (refractory time after subtracting dt, s) with `dt − rn >= dt` in
-    /// doubles: the step is whole exactly when `rn <= whole_rn_max`.
+    /// doubles: the step is whole exactly when `rn <= whole_rn_max` (used by the AVX2 kernel).
+    #[cfg_attr(not(target_arch = "x86_64"), allow(dead_code))]
     pub(crate) whole_rn_max: f64,
     /// True when `dt/τ_rc ≤ SMALL_ARG_MAX`, so every partial-step argument is in the polynomial's
     /// range and the branch-free kernel applies.
@@ -269,7 +270,8 @@ impl Lif {
 ///
 /// With `g = dt − pred(dt)` (exact) the difference rounds back to `dt` for `x < g/2`, the tie
 /// `x = g/2` goes to the even neighbour, and anything above rounds down; so the answer is `g/2` or
-/// the double just below it. (`whole_rn_max_by_search` in the tests checks this by bisection.)
+/// the double just below it. (The test `whole_and_frozen_tests_on_rn_match_the_clamped_step`
+/// checks it against a bisection.)
 pub(crate) fn whole_rn_max(dt: f64) -> f64 {
     let half_gap = (dt - dt.next_down()) / 2.0;
     if dt - half_gap >= dt {

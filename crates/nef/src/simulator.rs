@@ -16,7 +16,9 @@
 //! its incoming filtered connections; for every ensemble, updating the filters of its outgoing
 //! decoded connections. The filter states are double-buffered (read from `filt`, written to
 //! `filt_next`, swapped at the end of the step), so a task never sees a state of this step.
-//! The rest (nodes, Direct ensembles, connections from them) runs on the calling thread.
+//! The filters of connections from nodes and Direct ensembles are updated by one more item of
+//! the loop (handed out last); nodes, the other sums and updates, and probes run on the calling
+//! thread.
 //!
 //! Determinism: every sum runs in a fixed order inside one task, so the bits do not depend on the
 //! thread count.
@@ -235,8 +237,8 @@ pub struct Simulator {
     outgoing: Vec<Vec<usize>>,
     /// Filtered connections added into their sinks on the calling thread (sink not `own_inputs`).
     serial_sums: Vec<usize>,
-    /// Per level: filtered connections from its nodes and Direct ensembles, updated on the
-    /// calling thread while the helpers start on the level's ensemble loop.
+    /// Per level: filtered connections from its nodes and Direct ensembles, updated by the last
+    /// item of the level's ensemble loop.
     side_updates: Vec<Vec<usize>>,
     /// Filtered connections from neuron outputs, updated on the calling thread after the loops.
     serial_updates: Vec<usize>,
@@ -562,7 +564,7 @@ impl Simulator {
             match &c.source {
                 Source::Decoded { ens, .. } => outgoing[*ens].push(ci),
                 // a node's output is final once its level's nodes ran, a Direct ensemble's
-                // value (its input) once its level starts: the update can run beside that
+                // value (its input) once its level starts: the update can run inside that
                 // level's ensemble loop
                 Source::Value {
                     signal: Signal::NodeOut(_) | Signal::DirectEns(_),
@@ -962,7 +964,7 @@ impl Simulator {
             }
         }
 
-        // 3. the filtered connections updated neither by an ensemble's task nor beside a loop
+        // 3. the filtered connections updated neither by an ensemble's task nor by a loop item
         //    (those from neuron outputs) update from this step's values; then the new states
         //    become current
         for &ci in &self.serial_updates {
@@ -1050,7 +1052,7 @@ impl Simulator {
     }
 }
 
-/// `ens(e)` is ensemble e's state (a function, so a side job of a parallel loop can reach the
+/// `ens(e)` is ensemble e's state (a function, so an item of a parallel loop can reach the
 /// ensembles it reads without borrowing the others).
 fn read_signal<'a>(
     model: &Model,
@@ -1178,7 +1180,7 @@ struct EnsembleTask<'a> {
     filt_next: crate::team::SharedMut<Vec<f64>>,
     /// `Simulator::hot`.
     hot: &'a [f64],
-    /// Per connection: its decoded components (see `ConnState::dec`).
+    /// `Simulator::conn_dec`.
     dec: &'a [Vec<(usize, f64)>],
 }
 
@@ -1239,7 +1241,7 @@ impl EnsembleTask<'_> {
             let b = 1.0 - a;
             // SAFETY: the caller's guarantee: this task alone writes this entry
             let next = unsafe { &mut *self.filt_next.at(ci) };
-            // the value a·dec_val goes straight into the filter (`lowpass_update`'s operations)
+            // the value f·dec_val goes straight into the filter (`lowpass_update`'s operations)
             for ((n, x), &(col, f)) in next.iter_mut().zip(&self.filt[ci]).zip(&self.dec[ci]) {
                 *n = a * *x + b * (f * st.dec_val[col]);
             }
