@@ -17,8 +17,11 @@
 //! decoded connections. The filter states are double-buffered (read from `filt`, written to
 //! `filt_next`, swapped at the end of the step), so a task never sees a state of this step.
 //! The filters of connections from nodes and Direct ensembles are updated by one more item of
-//! the loop (handed out last); nodes, the other sums and updates, and probes run on the calling
-//! thread.
+//! the loop (the tail item, taken by the first thread that runs out of its own ensembles);
+//! nodes, the other sums and updates, and probes run on the calling thread. Each thread owns a
+//! contiguous share of a level's ensembles and runs it forwards on even steps and backwards on
+//! odd ones, so that a step starts on the ensembles whose arrays the last one left in that
+//! thread's L2 cache (≈ 4 % on the 2-thread paper CPG; `team`).
 //!
 //! Determinism: every sum runs in a fixed order inside one task, so the bits do not depend on the
 //! thread count.
@@ -242,7 +245,6 @@ pub struct Simulator {
     side_updates: Vec<Vec<usize>>,
     /// Filtered connections from neuron outputs, updated on the calling thread after the loops.
     serial_updates: Vec<usize>,
-    parallel: bool,
     counters: SimCounters,
     fanout: Vec<u64>,
 }
@@ -590,7 +592,6 @@ impl Simulator {
             serial_sums,
             side_updates,
             serial_updates,
-            parallel,
             counters: SimCounters::default(),
             fanout,
             n_steps: 0,
@@ -885,8 +886,8 @@ impl Simulator {
                 }
             }
             // the filter updates of step 3 that depend on this level's nodes and Direct
-            // ensembles only: one more item of the level's loop, the last one handed out, so
-            // it fills the gap of whichever thread runs out of ensembles first
+            // ensembles only: one more item of the level's loop, its tail item, taken by
+            // whichever thread runs out of its own ensembles first
             let side_error = std::sync::Mutex::new(None::<SimError>);
             let conns = crate::team::SharedMut(self.conns.as_mut_ptr());
             let filt_next = crate::team::SharedMut(self.filt_next.as_mut_ptr());
@@ -933,12 +934,9 @@ impl Simulator {
                 // during the loop.
                 unsafe { task.step_ensemble(i, st) };
             };
-            let items = ens_ids.len() + 1;
-            if self.parallel {
-                self.team.run(items, &run);
-            } else {
-                (0..items).for_each(run);
-            }
+            // odd steps run each thread's ensembles backwards: see `team`
+            self.team
+                .run(ens_ids.len() + 1, self.n_steps % 2 == 1, &run);
             if let Some(e) = side_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
                 return Err(e);
             }

@@ -6,8 +6,12 @@
 //! interrupt each, expensive in a VM): measured at ~19 % of all samples of the 2-thread paper
 //! CPG benchmark. The team's helpers spin (then yield) for [`SPIN`] after each loop before they
 //! park, so back-to-back steps start without a wake-up; the calling thread always takes part.
-//! Items are handed out one at a time from an atomic counter (dynamic balance, like rayon's
-//! `with_max_len(1)`); which thread runs an item never changes its result.
+//! How items are handed out: each thread owns one contiguous segment of the items and runs it
+//! from one end, the other end on the next loop (`reverse`), so a thread's first items of a
+//! step are the ones it ran last the step before, still in its own L2 cache; a thread that
+//! runs out of its own takes the last item, then the others' from their far ends (their
+//! least recently used items), one at a time (dynamic balance). Which thread runs an item
+//! never changes its result.
 //! (The decoder solves of the build still use rayon.)
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -22,9 +26,47 @@ const SPIN: Duration = Duration::from_micros(300);
 /// One parallel loop, on the caller's stack while [`Team::run`] runs.
 struct Job<'a> {
     f: &'a (dyn Fn(usize) + Sync),
+    /// Items `0..n`; `n - 1` is the tail item, the others are split into `segs`.
     n: usize,
-    next: AtomicUsize,
+    /// The segments' remaining ranges, one per thread (caller first).
+    segs: &'a [Seg],
+    /// Owners run their segment downwards (from its top).
+    reverse: bool,
+    /// The tail item has been claimed.
+    tail_taken: AtomicBool,
     panicked: AtomicBool,
+}
+
+/// The remaining items `lo..hi` of one thread's segment, packed `lo | hi << 32` so that both
+/// ends move with one compare-and-swap; on a cache line of its own.
+#[repr(align(128))]
+struct Seg(AtomicU64);
+
+impl Seg {
+    /// Claims the lowest (`top == false`) or highest remaining item.
+    fn take(&self, top: bool) -> Option<usize> {
+        let mut x = self.0.load(SeqCst);
+        loop {
+            let (lo, hi) = (x & 0xffff_ffff, x >> 32);
+            if lo >= hi {
+                return None;
+            }
+            let (item, next) = if top {
+                (hi - 1, lo | (hi - 1) << 32)
+            } else {
+                (lo, (lo + 1) | hi << 32)
+            };
+            match self.0.compare_exchange_weak(x, next, SeqCst, SeqCst) {
+                Ok(_) => return Some(item as usize),
+                Err(now) => x = now,
+            }
+        }
+    }
+
+    /// Empties the segment (no new items, e.g. after a panic).
+    fn close(&self) {
+        self.0.store(0, SeqCst);
+    }
 }
 
 struct Shared {
@@ -36,6 +78,8 @@ struct Shared {
     active: AtomicUsize,
     /// Helpers parked (or about to park) on `bell`.
     sleepers: AtomicUsize,
+    /// One segment per thread (the caller's first), reset by each loop.
+    segs: Box<[Seg]>,
     exit: AtomicBool,
     lock: Mutex<()>,
     bell: Condvar,
@@ -61,6 +105,7 @@ impl Team {
             job: AtomicPtr::new(std::ptr::null_mut()),
             active: AtomicUsize::new(0),
             sleepers: AtomicUsize::new(0),
+            segs: (0..=helpers).map(|_| Seg(AtomicU64::new(0))).collect(),
             exit: AtomicBool::new(false),
             lock: Mutex::new(()),
             bell: Condvar::new(),
@@ -76,26 +121,44 @@ impl Team {
             let seen = s.epoch.load(SeqCst);
             let h = std::thread::Builder::new()
                 .name(format!("nef-step-{k}"))
-                .spawn(move || helper(&s, seen))?;
+                .spawn(move || helper(&s, seen, k + 1))?;
             team.threads.push(h);
         }
         Ok(team)
     }
 
     /// Runs `f(0..n)`, each index exactly once, on the team; returns when all are done.
+    /// Items `0..n - 1` are split into one segment per thread, run from its bottom (from its
+    /// top when `reverse`), item `n - 1` goes to the first thread that runs out of its own
+    /// (see the module docs); alone, the caller runs them in that order too.
     /// A panic in `f` is re-raised here.
-    pub(crate) fn run(&self, n: usize, f: &(dyn Fn(usize) + Sync)) {
+    pub(crate) fn run(&self, n: usize, reverse: bool, f: &(dyn Fn(usize) + Sync)) {
         if self.threads.is_empty() || n <= 1 {
-            (0..n).for_each(f);
+            let m = n.saturating_sub(1);
+            if reverse {
+                (0..m).rev().for_each(f);
+            } else {
+                (0..m).for_each(f);
+            }
+            if n > 0 {
+                f(m);
+            }
             return;
+        }
+        let s = &*self.shared;
+        let (m, t) = (n - 1, s.segs.len());
+        for (k, seg) in s.segs.iter().enumerate() {
+            let (lo, hi) = (m * k / t, m * (k + 1) / t);
+            seg.0.store(lo as u64 | (hi as u64) << 32, SeqCst);
         }
         let job = Job {
             f,
             n,
-            next: AtomicUsize::new(0),
+            segs: &s.segs,
+            reverse,
+            tail_taken: AtomicBool::new(false),
             panicked: AtomicBool::new(false),
         };
-        let s = &*self.shared;
         // Publish. SAFETY of the lifetime erasure: `Finish` (below) clears the pointer and waits
         // until no helper is inside the loop before `job` goes out of scope, panic or not.
         let ptr = &job as *const Job<'_> as *mut Job<'static>;
@@ -108,7 +171,7 @@ impl Team {
         struct Finish<'a>(&'a Shared, &'a Job<'a>);
         impl Drop for Finish<'_> {
             fn drop(&mut self) {
-                self.1.next.store(usize::MAX / 2, SeqCst); // no new items (if unwinding)
+                self.1.close(); // no new items (if unwinding)
                 self.0.job.store(std::ptr::null_mut(), SeqCst);
                 while self.0.active.load(SeqCst) != 0 {
                     std::hint::spin_loop();
@@ -116,7 +179,7 @@ impl Team {
             }
         }
         let finish = Finish(s, &job);
-        work(&job);
+        work(&job, 0);
         drop(finish);
         if job.panicked.load(SeqCst) {
             panic!("a simulator step panicked on a helper thread");
@@ -124,18 +187,34 @@ impl Team {
     }
 }
 
-/// Claims and runs items until none are left.
-fn work(job: &Job<'_>) {
-    loop {
-        let i = job.next.fetch_add(1, SeqCst);
-        if i >= job.n {
-            return;
-        }
-        (job.f)(i);
+impl Job<'_> {
+    /// Hands out no more items.
+    fn close(&self) {
+        self.tail_taken.store(true, SeqCst);
+        self.segs.iter().for_each(Seg::close);
     }
 }
 
-fn helper(s: &Shared, mut seen: u64) {
+/// Runs thread `me`'s segment, then the tail item, then the others' leftovers, until no item
+/// is left.
+fn work(job: &Job<'_>, me: usize) {
+    let t = job.segs.len();
+    while let Some(i) = job.segs[me].take(job.reverse) {
+        (job.f)(i);
+    }
+    if !job.tail_taken.swap(true, SeqCst) {
+        (job.f)(job.n - 1);
+    }
+    for k in 1..t {
+        let seg = &job.segs[(me + k) % t];
+        while let Some(i) = seg.take(!job.reverse) {
+            (job.f)(i);
+        }
+    }
+}
+
+/// Helper thread `me` (1, 2, …; the caller is 0).
+fn helper(s: &Shared, mut seen: u64, me: usize) {
     loop {
         // wait for the next loop: spin, then yield, then park
         let t0 = Instant::now();
@@ -166,9 +245,9 @@ fn helper(s: &Shared, mut seen: u64) {
         if !ptr.is_null() {
             // SAFETY: non-null while the loop's caller waits for `active` to drop to zero
             let job = unsafe { &*ptr };
-            if catch_unwind(AssertUnwindSafe(|| work(job))).is_err() {
+            if catch_unwind(AssertUnwindSafe(|| work(job, me))).is_err() {
                 job.panicked.store(true, SeqCst);
-                job.next.store(usize::MAX / 2, SeqCst);
+                job.close();
             }
         }
         s.active.fetch_sub(1, SeqCst);
@@ -227,8 +306,8 @@ mod tests {
         let team = Team::new(3).unwrap();
         for n in [0usize, 1, 2, 7, 100, 1000] {
             let hits: Vec<AtomicUsize> = (0..n).map(|_| AtomicUsize::new(0)).collect();
-            for _ in 0..50 {
-                team.run(n, &|i| {
+            for step in 0..50 {
+                team.run(n, step % 2 == 1, &|i| {
                     hits[i].fetch_add(1, SeqCst);
                 });
             }
@@ -237,12 +316,32 @@ mod tests {
     }
 
     #[test]
+    fn alone_the_caller_runs_the_segment_either_way_then_the_tail() {
+        let team = Team::new(0).unwrap();
+        for (reverse, want) in [(false, [0, 1, 2, 3, 4]), (true, [3, 2, 1, 0, 4])] {
+            let order = Mutex::new(Vec::new());
+            team.run(5, reverse, &|i| order.lock().unwrap().push(i));
+            assert_eq!(order.into_inner().unwrap(), want);
+        }
+    }
+
+    #[test]
+    fn a_segment_hands_out_each_item_once_from_either_end() {
+        let seg = Seg(AtomicU64::new(3 | 7 << 32));
+        let got: Vec<_> = [false, true, true, false, false, true]
+            .iter()
+            .map(|&top| seg.take(top))
+            .collect();
+        assert_eq!(got, [Some(3), Some(6), Some(5), Some(4), None, None]);
+    }
+
+    #[test]
     fn a_team_dropped_before_its_helpers_first_ran_shuts_down() {
         // more helpers than cores, dropped at once, many times: a helper that starts only after
         // the drop must still see the exit
         for _ in 0..200 {
             let team = Team::new(4).unwrap();
-            team.run(8, &|_| {});
+            team.run(8, false, &|_| {});
             drop(team);
         }
     }
@@ -251,11 +350,11 @@ mod tests {
     fn loops_after_the_helpers_parked_still_run() {
         let team = Team::new(1).unwrap();
         let sum = AtomicUsize::new(0);
-        team.run(10, &|i| {
+        team.run(10, false, &|i| {
             sum.fetch_add(i, SeqCst);
         });
         std::thread::sleep(SPIN * 4); // helpers park
-        team.run(10, &|i| {
+        team.run(10, false, &|i| {
             sum.fetch_add(i, SeqCst);
         });
         assert_eq!(sum.load(SeqCst), 90);
@@ -265,7 +364,7 @@ mod tests {
     fn a_panic_in_a_loop_reaches_the_caller_and_the_team_survives() {
         let team = Team::new(2).unwrap();
         let r = catch_unwind(AssertUnwindSafe(|| {
-            team.run(64, &|i| {
+            team.run(64, true, &|i| {
                 if i == 40 {
                     panic!("boom");
                 }
@@ -273,7 +372,7 @@ mod tests {
         }));
         assert!(r.is_err());
         let count = AtomicUsize::new(0);
-        team.run(64, &|_| {
+        team.run(64, true, &|_| {
             count.fetch_add(1, SeqCst);
         });
         assert_eq!(count.load(SeqCst), 64);
