@@ -7,12 +7,11 @@
 //! CPG benchmark. The team's helpers spin (then yield) for [`SPIN`] after each loop before they
 //! park, so back-to-back steps start without a wake-up; the calling thread always takes part.
 //! How items are handed out: each thread owns one contiguous segment of the items and runs it
-//! from one end, the other end on the next loop (`reverse`), so a thread's first items of a
-//! step are the ones it ran last the step before, still in its own L2 cache; a thread that
-//! runs out of its own takes the last item, then the others' from their far ends (their
-//! least recently used items), one at a time (dynamic balance). Which thread runs an item
-//! never changes its result.
-//! (The decoder solves of the build still use rayon.)
+//! from its bottom, or from its top when asked (`reverse`; the simulator alternates by step), so
+//! a thread's first items of a step are the ones it ran last the step before, still in its own
+//! L2 cache; a thread that runs out of its own takes the last item, then the others' from their
+//! far ends (their least recently used items), one at a time (dynamic balance). Which thread
+//! runs an item never changes its result. (The decoder solves of the build still use rayon.)
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicUsize, Ordering::*};
@@ -145,6 +144,7 @@ impl Team {
             }
             return;
         }
+        assert!(n <= u32::MAX as usize, "team: {n} items (at most 2^32 - 1)");
         let s = &*self.shared;
         let (m, t) = (n - 1, s.segs.len());
         for (k, seg) in s.segs.iter().enumerate() {
