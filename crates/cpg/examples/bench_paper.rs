@@ -2,11 +2,13 @@
 //! 22 coupling ensembles of N LIF neurons each (2000: 76,000 neurons), S seconds at 1 ms, drives
 //! (3, 3), on the CPU backend with T threads.
 //!
-//! `cargo run --release -p cpg --example bench_paper -- --neurons 2000 --seconds 10 --threads 2 [--no-cache]`
+//! `cargo run --release -p cpg --example bench_paper -- --neurons 2000 --seconds 10 --threads 2 [--no-cache] [--repeat K]`
 //!
 //! Prints a few human lines, then, as the last line, one JSON object with `build_s` (network
 //! description + decoder solves), `run_s` (the stepping loop, closed-loop style: drives set and
-//! probes read every step), `neurons_total`, `realtime_factor` (simulated s per wall s),
+//! probes read every step; with `--repeat K`, the median of K runs, each of a freshly built
+//! network, also given as `run_s_min`, `run_s_max` and `run_s_all`: the machine's neighbours
+//! move single runs by tens of %), `neurons_total`, `realtime_factor` (simulated s per wall s),
 //! `ms_per_step`, decoder-cache hits/misses, and the gait of the run (`frequency_hz`,
 //! `psi_amplitude_rad` of joint 0, over the last half) so it is visibly oscillating.
 //! `--no-cache` disables the decoder cache (cold build); otherwise the cache from the environment
@@ -41,6 +43,10 @@ struct Args {
     /// Network seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Build and run K times (builds after the first use the decoder cache unless --no-cache);
+    /// `run_s` is then the median. Every repeat must give the same spike count.
+    #[arg(long, default_value_t = 1)]
+    repeat: usize,
 }
 
 fn main() -> ExitCode {
@@ -67,6 +73,9 @@ fn real_main(args: &Args) -> Result<(), String> {
     }
     if args.threads == Some(0) {
         return Err("--threads 0: expected an integer >= 1".into());
+    }
+    if args.repeat == 0 {
+        return Err("--repeat 0: expected an integer >= 1".into());
     }
     let params = CpgParams::from_preset(preset);
     let initial = match preset {
@@ -95,13 +104,30 @@ fn real_main(args: &Args) -> Result<(), String> {
     };
     let dt = 0.001;
     let t_build = std::time::Instant::now();
-    let mut model =
-        SpikingCpg::new(params.clone(), inputs.clone(), dt, opts).map_err(|e| e.to_string())?;
+    let mut model = SpikingCpg::new(params.clone(), inputs.clone(), dt, opts.clone())
+        .map_err(|e| e.to_string())?;
     let build_s = t_build.elapsed().as_secs_f64();
     let stats = model.build_stats().cloned().unwrap_or_default();
     let t_run = std::time::Instant::now();
     let trace = run(&mut model, &inputs, args.seconds).map_err(|e| e.to_string())?;
-    let run_s = t_run.elapsed().as_secs_f64();
+    let mut runs_s = vec![t_run.elapsed().as_secs_f64()];
+    for k in 1..args.repeat {
+        let mut again = SpikingCpg::new(params.clone(), inputs.clone(), dt, opts.clone())
+            .map_err(|e| e.to_string())?;
+        let t_run = std::time::Instant::now();
+        run(&mut again, &inputs, args.seconds).map_err(|e| e.to_string())?;
+        runs_s.push(t_run.elapsed().as_secs_f64());
+        let (a, b) = (model.counters().spikes, again.counters().spikes);
+        if a != b {
+            return Err(format!(
+                "repeat {k}: {b} spikes, the first run had {a} (the same network and seed must give the same spikes)"
+            ));
+        }
+        println!("repeat {k}: run {:.3} s", runs_s[k]);
+    }
+    let mut sorted = runs_s.clone();
+    sorted.sort_by(f64::total_cmp);
+    let run_s = median(&sorted);
     let steps = trace.len();
     let counters = model.counters();
     let rep = gait_report(&trace, 0.5 * args.seconds, args.seconds + dt);
@@ -144,6 +170,9 @@ fn real_main(args: &Args) -> Result<(), String> {
         "cache_hits": stats.cache_hits,
         "cache_misses": stats.cache_misses,
         "run_s": run_s,
+        "run_s_min": sorted[0],
+        "run_s_max": sorted[sorted.len() - 1],
+        "run_s_all": runs_s,
         "ms_per_step": 1e3 * run_s / steps as f64,
         "realtime_factor": args.seconds / run_s,
         "spikes": counters.spikes,
@@ -153,4 +182,14 @@ fn real_main(args: &Args) -> Result<(), String> {
     });
     println!("{json}");
     Ok(())
+}
+
+/// Median of sorted values (the mean of the middle two for an even count).
+fn median(sorted: &[f64]) -> f64 {
+    let n = sorted.len();
+    if n % 2 == 1 {
+        sorted[n / 2]
+    } else {
+        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
+    }
 }
