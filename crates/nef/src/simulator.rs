@@ -21,7 +21,7 @@
 //! nodes, the other sums and updates, and probes run on the calling thread. Each thread owns a
 //! contiguous share of a level's ensembles and runs it forwards on even steps and backwards on
 //! odd ones, so that a step starts on the ensembles whose arrays the last one left in that
-//! thread's L2 cache (≈ 4 % on the 2-thread paper CPG; `team`).
+//! thread's L2 cache (3–6 % on the paper CPG; see `team`).
 //!
 //! Determinism: every sum runs in a fixed order inside one task, so the bits do not depend on the
 //! thread count.
