@@ -44,7 +44,8 @@ struct Args {
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Build and run K times (builds after the first use the decoder cache unless --no-cache);
-    /// `run_s` is then the median. Every repeat must give the same spike count.
+    /// `run_s` is then the median, `build_s` stays the first build's. Every repeat must give the
+    /// same spike count.
     #[arg(long, default_value_t = 1)]
     repeat: usize,
 }
