@@ -34,7 +34,7 @@ pub use builder::{build, BuildOptions, BuildStats, CachePolicy, Model};
 pub use dists::Dist;
 pub use error::{BuildError, SimError};
 pub use network::*;
-pub use neurons::{Lif, LifRate, NeuronState, NeuronType, StepOutput};
+pub use neurons::{Lif, LifRate, NeuronState, NeuronType, StateLayout, StepOutput};
 pub use simulator::{
     cpu_backend, Backend, BackendFactory, ProbeData, SimCounters, SimOptions, Simulator,
 };

@@ -8,8 +8,12 @@
 //! The ~1 neuron in 10 that ends its refractory period inside the step gets the polynomial in a
 //! second, gathered pass. Every neuron goes through the same operations as `LifStep::step_one`,
 //! in the same order, so the bits are the same (tested against it in `neurons.rs`).
+//!
+//! In the packed layout ([`crate::neurons::StateLayout::PackedLif`]) one double per neuron holds
+//! the voltage (≥ 0) or, negated, the refractory time (< 0): one stream less to read and one less
+//! to write, and fewer instructions (a refractory neuron's voltage is 0 by construction).
 
-use crate::neurons::{LifScratch, LifStep, StepOutput, BLOCK, LANES4};
+use crate::neurons::{LifScratch, LifStep, StateLayout, StepOutput, BLOCK, LANES4};
 use crate::NeuronState;
 use std::arch::x86_64::*;
 
@@ -85,7 +89,8 @@ unsafe fn push_lanes(list: &mut [u32], count: &mut usize, mask: i32, base: __m12
 }
 
 impl LifStep {
-    /// [`LifStep::run`] for `self.small`, by hand for AVX2 + FMA (see the module docs).
+    /// [`LifStep::run`] for `self.small`, by hand for AVX2 + FMA (see the module docs), in the
+    /// state's layout.
     ///
     /// # Safety
     /// The CPU has AVX2, FMA and POPCNT.
@@ -97,7 +102,31 @@ impl LifStep {
         state: &mut NeuronState,
         out: &mut StepOutput,
     ) {
+        // SAFETY: the caller guarantees AVX2, FMA and POPCNT
+        unsafe {
+            if state.layout == StateLayout::PackedLif {
+                self.run_avx2_in::<S, true>(n, src, state, out)
+            } else {
+                self.run_avx2_in::<S, false>(n, src, state, out)
+            }
+        }
+    }
+
+    /// [`LifStep::run_avx2`] for one layout (`PACKED`: [`StateLayout::PackedLif`], which
+    /// requires `min_voltage` = +0).
+    ///
+    /// # Safety
+    /// The CPU has AVX2, FMA and POPCNT.
+    #[target_feature(enable = "avx2,fma,popcnt")]
+    unsafe fn run_avx2_in<S: Currents, const PACKED: bool>(
+        &self,
+        n: usize,
+        src: &S,
+        state: &mut NeuronState,
+        out: &mut StepOutput,
+    ) {
         debug_assert!(self.small);
+        debug_assert!(!PACKED || self.min_voltage.to_bits() == 0);
         let spiked = &mut out.spiked;
         spiked.clear();
         let mut sc = crate::neurons::take_scratch();
@@ -111,16 +140,28 @@ impl LifStep {
             gr,
             ..
         } = &mut *sc;
-        let (vs, rs) = (&mut state.voltage[..n], &mut state.refractory_time[..n]);
+        let vs = &mut state.voltage[..n];
+        let rs: &mut [f64] = if PACKED {
+            &mut []
+        } else {
+            &mut state.refractory_time[..n]
+        };
         let dt = _mm256_set1_pd(self.dt);
         let whole_max = _mm256_set1_pd(self.whole_rn_max);
         let k_full = _mm256_set1_pd(self.k_full);
         let neg_zero = _mm256_set1_pd(-0.0);
         let one = _mm256_set1_pd(1.0);
         let min_v = _mm256_set1_pd(self.min_voltage);
-        for (b, (vb, rb)) in vs.chunks_mut(BLOCK).zip(rs.chunks_mut(BLOCK)).enumerate() {
+        let (zero, neg_dt) = (_mm256_setzero_pd(), _mm256_set1_pd(-self.dt));
+        let neg_whole_max = _mm256_set1_pd(-self.whole_rn_max);
+        for (b, vb) in vs.chunks_mut(BLOCK).enumerate() {
             let start = b * BLOCK;
             let m = vb.len();
+            let rb: &mut [f64] = if PACKED {
+                &mut []
+            } else {
+                &mut rs[start..start + m]
+            };
             let m4 = m & !3;
             let (mut count, mut partials) = (0usize, 0usize);
             let mut base = _mm_setzero_si128();
@@ -133,7 +174,39 @@ impl LifStep {
                 i += 4;
             }
             i = 0;
-            while i < m4 {
+            while PACKED && i < m4 {
+                // SAFETY: as in the loop below (without rb)
+                unsafe {
+                    let j = _mm256_loadu_pd(js.as_ptr().add(i));
+                    let sp = vb.as_mut_ptr().add(i);
+                    let mut s = _mm256_loadu_pd(sp);
+                    // as below: keeps the blend + store from becoming a masked store
+                    std::arch::asm!("/* {0} */", inout(ymm_reg) s, options(pure, nomem, nostack));
+                    // s >= 0 (or NaN): the voltage, a whole step (r < dt, see StateLayout);
+                    // s < 0: v = +0 and r = −s, so sn = s + dt = −(r − dt) = −rn exactly, and
+                    // rn <= whole_rn_max ⟺ sn >= −whole_rn_max (unordered: a NaN voltage takes
+                    // the whole step, as it does below), rn >= dt ⟺ sn <= −dt
+                    let sn = _mm256_add_pd(s, dt);
+                    let whole = _mm256_cmp_pd::<_CMP_NLT_UQ>(sn, neg_whole_max);
+                    let frozen = _mm256_cmp_pd::<_CMP_LE_OQ>(sn, neg_dt);
+                    let settled = _mm256_or_pd(whole, frozen);
+                    // max(0, s): s itself for s >= +0 (−0 and NaN kept), +0 for s < 0
+                    let v = _mm256_max_pd(zero, s);
+                    let em1 = _mm256_blendv_pd(neg_zero, k_full, whole);
+                    let vv = _mm256_sub_pd(v, _mm256_mul_pd(_mm256_sub_pd(j, v), em1));
+                    // whole lanes: the clamped voltage (a spike keeps vv for finish_spikes);
+                    // frozen lanes: −rn; partial lanes: −rn for the gathered pass. Those two
+                    // have v = +0 and em1 = −0, so vv = ±0 and they cannot spike.
+                    let s_new = _mm256_blendv_pd(sn, _mm256_max_pd(min_v, vv), whole);
+                    _mm256_storeu_pd(sp, s_new);
+                    let spike_bits = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(vv, one));
+                    push_lanes(idx, &mut count, spike_bits, base);
+                    push_lanes(pidx, &mut partials, _mm256_movemask_pd(settled) ^ 0xf, base);
+                    base = _mm_add_epi32(base, _mm_set1_epi32(4));
+                }
+                i += 4;
+            }
+            while !PACKED && i < m4 {
                 // SAFETY: i + 4 <= m4 <= m, the block's length (and js's); count, partials <= i,
                 // so the 4-lane index stores end inside idx/pidx (IDX_LEN >= BLOCK + 4).
                 unsafe {
@@ -173,12 +246,18 @@ impl LifStep {
                 let p = p as usize;
                 gv[k] = vb[p];
                 gj[k] = js[p];
-                gr[k] = rb[p];
+                if !PACKED {
+                    gr[k] = rb[p];
+                }
             }
             let mut any_spike = false;
             for k in 0..partials.min(BLOCK) {
-                let (v, j) = (gv[k], gj[k]);
-                let d = self.dt - gr[k];
+                // packed: v = +0 and gv holds −rn, and dt − rn = dt + (−rn) exactly
+                let (v, j, d) = if PACKED {
+                    (0.0, gj[k], self.dt + gv[k])
+                } else {
+                    (gv[k], gj[k], self.dt - gr[k])
+                };
                 let vv = v - (j - v) * crate::fastmath::expm1_small(-d * self.inv_tau_rc);
                 let spike = vv > 1.0;
                 any_spike |= spike;
@@ -216,11 +295,16 @@ impl LifStep {
             } else {
                 &idx[..count]
             };
-            self.finish_spikes(spikes, js, vb, rb, gv, gj);
+            self.finish_spikes::<PACKED>(spikes, js, vb, rb, gv, gj);
             spiked.extend(spikes.iter().map(|&s| start as u32 + s));
             // the last < 4 neurons of the ensemble
             for i in m4..m {
-                if self.step_one(src.j1(start + i), &mut vb[i], &mut rb[i]) {
+                let spiked_now = if PACKED {
+                    self.step_one_packed(src.j1(start + i), &mut vb[i])
+                } else {
+                    self.step_one(src.j1(start + i), &mut vb[i], &mut rb[i])
+                };
+                if spiked_now {
                     spiked.push((start + i) as u32);
                 }
             }

@@ -3,13 +3,73 @@
 
 use std::fmt::Debug;
 
-/// Per-neuron state of a population, struct-of-arrays.
+/// Per-neuron state of a population, struct-of-arrays. Read it through
+/// [`NeuronState::voltage_at`] / [`NeuronState::refractory_time_at`], which know the layout.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct NeuronState {
-    /// Membrane voltage (dimensionless, threshold 1).
+    /// Membrane voltage (dimensionless, threshold 1); in [`StateLayout::PackedLif`] the packed
+    /// word of each neuron instead.
     pub voltage: Vec<f64>,
     /// Remaining refractory time in seconds (Nengo lets it run negative; only `dt - r` matters).
+    /// Empty in [`StateLayout::PackedLif`].
     pub refractory_time: Vec<f64>,
+    /// How the two quantities are stored.
+    pub layout: StateLayout,
+}
+
+/// How a [`NeuronState`] stores voltage and refractory time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StateLayout {
+    /// `voltage` and `refractory_time`, one array each, exactly as Nengo keeps them.
+    #[default]
+    Separate,
+    /// [`Lif`] with `min_voltage` = +0 (Nengo's default), one double per neuron in `voltage`:
+    /// `s >= 0` (or −0, or NaN) is the voltage of a neuron whose next step is a whole one (its
+    /// refractory time r < dt), `s < 0` a neuron held back by its refractory period, `r = −s`
+    /// (≥ dt, or the r ≥ dt it got at its last spike), voltage +0. The LIF kernels then read and
+    /// write one array instead of two, with the same spikes and voltages, bit for bit, as in
+    /// `Separate` (tested). What is lost is only Nengo's r once it is below dt (it no longer has
+    /// any effect then: the step is whole either way, at a constant dt):
+    /// [`NeuronState::refractory_time_at`] gives 0 there.
+    PackedLif,
+}
+
+impl NeuronState {
+    /// Number of neurons.
+    pub fn len(&self) -> usize {
+        self.voltage.len()
+    }
+    /// True for a population of no neurons.
+    pub fn is_empty(&self) -> bool {
+        self.voltage.is_empty()
+    }
+    /// Membrane voltage of neuron `i`.
+    pub fn voltage_at(&self, i: usize) -> f64 {
+        let s = self.voltage[i];
+        match self.layout {
+            StateLayout::Separate => s,
+            StateLayout::PackedLif if s < 0.0 => 0.0,
+            StateLayout::PackedLif => s,
+        }
+    }
+    /// Remaining refractory time of neuron `i` in seconds: Nengo's value; in
+    /// [`StateLayout::PackedLif`] Nengo's value where it is at least dt, 0 where it is below dt.
+    pub fn refractory_time_at(&self, i: usize) -> f64 {
+        match self.layout {
+            StateLayout::Separate => self.refractory_time[i],
+            StateLayout::PackedLif if self.voltage[i] < 0.0 => -self.voltage[i],
+            StateLayout::PackedLif => 0.0,
+        }
+    }
+    /// Converts to [`StateLayout::Separate`] (refractory times below dt become 0).
+    pub fn unpack(&mut self) {
+        if self.layout == StateLayout::PackedLif {
+            let n = self.len();
+            self.refractory_time = (0..n).map(|i| self.refractory_time_at(i)).collect();
+            self.voltage = (0..n).map(|i| self.voltage_at(i)).collect();
+            self.layout = StateLayout::Separate;
+        }
+    }
 }
 
 /// What a population produced in one step.
@@ -105,6 +165,7 @@ pub trait NeuronType: Send + Sync + Debug {
         NeuronState {
             voltage,
             refractory_time: vec![0.0; n],
+            layout: StateLayout::Separate,
         }
     }
     /// Advances the population by `dt` seconds with constant input currents `j`.
@@ -251,6 +312,15 @@ pub(crate) struct LifStep {
 }
 
 impl Lif {
+    /// A packed state needs `min_voltage` = +0 (a clamp at another value would give refractory
+    /// neurons a non-zero voltage): for any other, the state is unpacked first (once).
+    #[inline]
+    fn check_layout(&self, state: &mut NeuronState) {
+        if state.layout == StateLayout::PackedLif && self.min_voltage.to_bits() != 0 {
+            state.unpack();
+        }
+    }
+
     fn consts(&self, dt: f64) -> LifStep {
         let inv_tau_rc = 1.0 / self.tau_rc;
         LifStep {
@@ -315,13 +385,26 @@ impl LifStep {
         false
     }
 
+    /// [`LifStep::step_one`] on one packed word `s` ([`StateLayout::PackedLif`]; requires
+    /// `min_voltage` = +0): unpacked, stepped, packed again.
+    #[inline(always)]
+    pub(crate) fn step_one_packed(&self, j: f64, s: &mut f64) -> bool {
+        debug_assert!(self.min_voltage.to_bits() == 0);
+        let dt = self.dt;
+        // r = 0 stands for any r < dt: the step is whole either way
+        let (mut v, mut r) = if *s < 0.0 { (0.0, -*s) } else { (*s, 0.0) };
+        let spike = self.step_one(j, &mut v, &mut r);
+        *s = if r >= dt { -r } else { v };
+        spike
+    }
+
     /// One block of at most [`BLOCK`] neurons, branch-free so the compiler vectorises it: every
     /// neuron takes every path (whole step, frozen, partial step with the `expm1` polynomial)
     /// and selects its own. Requires `self.small`. A spiking neuron is flagged (all bits set)
     /// and left with its pre-reset voltage, its current in `js`, for [`LifStep::finish_spikes`];
     /// its refractory time is overwritten there.
     #[inline(always)]
-    fn block(
+    fn block<const PACKED: bool>(
         &self,
         j_at: impl Fn(usize) -> f64,
         vs: &mut [f64],
@@ -330,13 +413,22 @@ impl LifStep {
         flags: &mut [u64; BLOCK],
     ) {
         use crate::fastmath::expm1_small;
-        let m = vs.len().min(rs.len()).min(BLOCK);
-        let (vs, rs) = (&mut vs[..m], &mut rs[..m]);
+        let m = vs.len().min(BLOCK);
+        let vs = &mut vs[..m];
+        let rs = if PACKED { &mut [] } else { &mut rs[..m] };
         let dt = self.dt;
         for i in 0..m {
             let j = j_at(i);
-            let v = vs[i];
-            let rn = rs[i] - dt;
+            let s = vs[i];
+            // packed (see StateLayout): s < 0 is r = −s with v = +0, and −(s + dt) = r − dt
+            // exactly; s >= 0 a voltage with r < dt, for which any rn <= 0 gives the whole step
+            let (v, rn) = if !PACKED {
+                (s, rs[i] - dt)
+            } else if s < 0.0 {
+                (0.0, -(s + dt))
+            } else {
+                (s, -dt)
+            };
             let d = dt - rn; // step_one's Δ = clamp(d, 0, dt)
             let whole = d >= dt;
             let frozen = d <= 0.0;
@@ -353,12 +445,16 @@ impl LifStep {
             // all ones when spiking: the compare mask itself, stored without packing
             flags[i] = (spike as u64).wrapping_neg();
             js[i] = j;
-            vs[i] = if !spike && vv < self.min_voltage {
+            vs[i] = if PACKED && frozen {
+                -rn
+            } else if !spike && vv < self.min_voltage {
                 self.min_voltage
             } else {
                 vv
             };
-            rs[i] = rn;
+            if !PACKED {
+                rs[i] = rn;
+            }
         }
     }
 
@@ -369,7 +465,7 @@ impl LifStep {
     /// redone for the rare argument outside its range), then scattered back. The same operations
     /// per neuron, so the same bits.
     #[inline(always)]
-    pub(crate) fn finish_spikes(
+    pub(crate) fn finish_spikes<const PACKED: bool>(
         &self,
         idx: &[u32],
         js: &[f64; BLOCK],
@@ -401,9 +497,18 @@ impl LifStep {
                 }
             }
         }
-        for (k, &i) in idx.iter().take(count).enumerate() {
-            rb[i as usize] = gv[k];
-            vb[i as usize] = 0.0;
+        if PACKED {
+            // r >= dt holds the next step back: stored as −r; otherwise the next step is whole
+            // and only the reset voltage +0 matters
+            for (k, &i) in idx.iter().take(count).enumerate() {
+                let r = gv[k];
+                vb[i as usize] = if r >= self.dt { -r } else { 0.0 };
+            }
+        } else {
+            for (k, &i) in idx.iter().take(count).enumerate() {
+                rb[i as usize] = gv[k];
+                vb[i as usize] = 0.0;
+            }
         }
     }
 
@@ -419,11 +524,39 @@ impl LifStep {
         state: &mut NeuronState,
         out: &mut StepOutput,
     ) {
+        if state.layout == StateLayout::PackedLif {
+            self.run_in::<C, true>(n, j_at, state, out)
+        } else {
+            self.run_in::<C, false>(n, j_at, state, out)
+        }
+    }
+
+    /// [`LifStep::run`] for one layout (`PACKED`: [`StateLayout::PackedLif`], which requires
+    /// `min_voltage` = +0).
+    #[inline(always)]
+    fn run_in<C: Compact, const PACKED: bool>(
+        &self,
+        n: usize,
+        j_at: impl Fn(usize) -> f64,
+        state: &mut NeuronState,
+        out: &mut StepOutput,
+    ) {
+        debug_assert!(!PACKED || self.min_voltage.to_bits() == 0);
         out.spiked.clear();
-        let (vs, rs) = (&mut state.voltage[..n], &mut state.refractory_time[..n]);
+        let vs = &mut state.voltage[..n];
+        let rs: &mut [f64] = if PACKED {
+            &mut []
+        } else {
+            &mut state.refractory_time[..n]
+        };
         if !self.small {
             for i in 0..n {
-                if self.step_one(j_at(i), &mut vs[i], &mut rs[i]) {
+                let spiked = if PACKED {
+                    self.step_one_packed(j_at(i), &mut vs[i])
+                } else {
+                    self.step_one(j_at(i), &mut vs[i], &mut rs[i])
+                };
+                if spiked {
                     out.spiked.push(i as u32);
                 }
             }
@@ -438,12 +571,17 @@ impl LifStep {
             gj,
             ..
         } = &mut *sc;
-        for (b, (vb, rb)) in vs.chunks_mut(BLOCK).zip(rs.chunks_mut(BLOCK)).enumerate() {
+        for (b, vb) in vs.chunks_mut(BLOCK).enumerate() {
             let start = b * BLOCK;
             let m = vb.len();
-            self.block(|i| j_at(start + i), vb, rb, js, flags);
+            let rb: &mut [f64] = if PACKED {
+                &mut []
+            } else {
+                &mut rs[start..start + m]
+            };
+            self.block::<PACKED>(|i| j_at(start + i), vb, rb, js, flags);
             let count = C::compact(&flags[..m], idx);
-            self.finish_spikes(&idx[..count], js, vb, rb, gv, gj);
+            self.finish_spikes::<PACKED>(&idx[..count], js, vb, rb, gv, gj);
             out.spiked
                 .extend(idx[..count].iter().map(|&i| start as u32 + i));
         }
@@ -576,7 +714,26 @@ impl NeuronType for Lif {
     fn max_rate_intercept(&self, gain: f64, bias: f64) -> (f64, f64) {
         lif_max_rate_intercept(gain, bias, self.tau_rc, self.tau_ref)
     }
+    /// [`StateLayout::PackedLif`] when `min_voltage` is +0 (Nengo's default) and no initial
+    /// voltage is below 0 (the layout's sign bit marks refractory neurons), else `Separate`.
+    fn init_state(&self, voltage: Vec<f64>) -> NeuronState {
+        if self.min_voltage.to_bits() == 0 && !voltage.iter().any(|&v| v < 0.0) {
+            NeuronState {
+                voltage,
+                refractory_time: Vec::new(),
+                layout: StateLayout::PackedLif,
+            }
+        } else {
+            let n = voltage.len();
+            NeuronState {
+                voltage,
+                refractory_time: vec![0.0; n],
+                layout: StateLayout::Separate,
+            }
+        }
+    }
     fn step(&self, dt: f64, j: &[f64], state: &mut NeuronState, out: &mut StepOutput) {
+        self.check_layout(state);
         #[cfg(target_arch = "x86_64")]
         {
             if avx512() {
@@ -608,6 +765,7 @@ impl NeuronType for Lif {
         state: &mut NeuronState,
         out: &mut StepOutput,
     ) {
+        self.check_layout(state);
         #[cfg(target_arch = "x86_64")]
         {
             if avx512() {
@@ -886,33 +1044,42 @@ mod tests {
         for (k, &j) in js.iter().enumerate() {
             lif.step(dt, &[j], &mut st, &mut out);
             assert!(
-                (st.voltage[0] - expect_v[k]).abs() < 5e-5,
+                (st.voltage_at(0) - expect_v[k]).abs() < 5e-5,
                 "step {k}: v = {}",
-                st.voltage[0]
+                st.voltage_at(0)
             );
             assert_eq!(!out.spiked.is_empty(), expect_spike[k], "step {k}");
             if k == 2 {
                 // pre-reset v = 1.1489 -> t_spike = 0.000666 s -> r = tau_ref + t_spike
                 assert!(
-                    (st.refractory_time[0] - 0.002666).abs() < 1e-6,
+                    (st.refractory_time_at(0) - 0.002666).abs() < 1e-6,
                     "{}",
-                    st.refractory_time[0]
+                    st.refractory_time_at(0)
                 );
             }
         }
         // by hand: step 2 is 0.22944·e^{-0.05} exactly
         let mut st = lif.init_state(vec![0.22944]);
         lif.step(dt, &[0.0], &mut st, &mut out);
-        assert!((st.voltage[0] - 0.22944 * (-0.05f64).exp()).abs() < 1e-15);
+        assert!((st.voltage_at(0) - 0.22944 * (-0.05f64).exp()).abs() < 1e-15);
     }
 
     #[test]
     fn fused_step_is_bit_identical_to_plain_step() {
+        // min_voltage −0.3: the separate layout; +0: the packed one
+        for (min_voltage, layout) in [(-0.3, StateLayout::Separate), (0.0, StateLayout::PackedLif)]
+        {
+            let lif = Lif {
+                min_voltage,
+                ..Lif::default()
+            };
+            assert_eq!(lif.init_state(vec![0.5]).layout, layout);
+            fused_matches_plain(&lif);
+        }
+    }
+
+    fn fused_matches_plain(lif: &Lif) {
         use rand::{Rng, SeedableRng};
-        let lif = Lif {
-            min_voltage: -0.3,
-            ..Lif::default()
-        };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
         let n = 1001; // a tail after the last full vector
         for d in 0..=4 {
@@ -987,6 +1154,7 @@ mod tests {
         let mut reference = NeuronState {
             voltage: v0.clone(),
             refractory_time: r0.clone(),
+            layout: StateLayout::Separate,
         };
         let mut ref_spikes = Vec::new();
         for j in &currents {
@@ -1000,7 +1168,36 @@ mod tests {
             }
             ref_spikes.push(s);
         }
-        type Variant = fn(&Lif, f64, &[f64], &mut NeuronState, &mut StepOutput);
+        for (name, f) in kernel_variants() {
+            let mut st = NeuronState {
+                voltage: v0.clone(),
+                refractory_time: r0.clone(),
+                layout: StateLayout::Separate,
+            };
+            let mut out = StepOutput::default();
+            for (k, j) in currents.iter().enumerate() {
+                f(&lif, dt, j, &mut st, &mut out);
+                assert_eq!(out.spiked, ref_spikes[k], "{name}: spikes at step {k}");
+            }
+            let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&st.voltage),
+                bits(&reference.voltage),
+                "{name}: voltage"
+            );
+            assert_eq!(
+                bits(&st.refractory_time),
+                bits(&reference.refractory_time),
+                "{name}: refractory time"
+            );
+        }
+        assert!(ref_spikes.iter().map(Vec::len).sum::<usize>() > 10_000);
+    }
+
+    type Variant = fn(&Lif, f64, &[f64], &mut NeuronState, &mut StepOutput);
+
+    /// Every compiled variant of the LIF step this CPU can run.
+    fn kernel_variants() -> Vec<(&'static str, Variant)> {
         let mut variants: Vec<(&str, Variant)> = vec![("portable", |l, dt, j, st, o| {
             l.step_impl::<PortableCompact>(dt, j, st, o)
         })];
@@ -1023,29 +1220,147 @@ mod tests {
                 }));
             }
         }
-        for (name, f) in variants {
-            let mut st = NeuronState {
+        variants
+    }
+
+    /// The packed layout against `step_one` on the separate one, in every kernel variant, bit for
+    /// bit: the same spikes every step, the same voltages, and Nengo's refractory time wherever it
+    /// is at least dt (0 elsewhere). Refractory times on and beside the whole / frozen edges, a
+    /// τ_ref below dt (a spike leaving r < dt), and dt/τ_rc beyond the polynomials (`step_one`).
+    #[test]
+    fn packed_layout_matches_the_separate_one_bit_for_bit() {
+        use rand::{Rng, SeedableRng};
+        let dt = 0.001;
+        let cases = [
+            (Lif::default(), true),
+            (
+                Lif {
+                    tau_ref: 0.0004,
+                    ..Lif::default()
+                },
+                true,
+            ),
+            (
+                Lif {
+                    tau_rc: 0.005,
+                    ..Lif::default()
+                },
+                false,
+            ),
+        ];
+        for (case, (lif, small)) in cases.into_iter().enumerate() {
+            let c = lif.consts(dt);
+            assert_eq!(c.small, small);
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5 + case as u64);
+            let n = 777;
+            let mut r0: Vec<f64> = (0..n).map(|_| rng.random_range(-0.001..0.004)).collect();
+            for (k, e) in [dt, 2.0 * dt].into_iter().enumerate() {
+                for (m, r) in [e.next_down(), e, e.next_up()].into_iter().enumerate() {
+                    r0[5 + 11 * (3 * k + m)] = r;
+                }
+            }
+            // a neuron held back (r >= dt) has voltage 0, as after a spike
+            let v0: Vec<f64> = (0..n)
+                .map(|i| match i {
+                    _ if r0[i] >= dt => 0.0,
+                    _ if i % 97 == 0 => 1.7,
+                    _ if i % 89 == 0 => -0.0,
+                    _ => rng.random_range(0.0..1.0),
+                })
+                .collect();
+            let currents: Vec<Vec<f64>> = (0..300)
+                .map(|_| (0..n).map(|_| rng.random_range(-3.0..40.0)).collect())
+                .collect();
+            let mut reference = NeuronState {
                 voltage: v0.clone(),
                 refractory_time: r0.clone(),
+                layout: StateLayout::Separate,
             };
-            let mut out = StepOutput::default();
-            for (k, j) in currents.iter().enumerate() {
-                f(&lif, dt, j, &mut st, &mut out);
-                assert_eq!(out.spiked, ref_spikes[k], "{name}: spikes at step {k}");
+            let packed0 = NeuronState {
+                voltage: (0..n)
+                    .map(|i| if r0[i] >= dt { -r0[i] } else { v0[i] })
+                    .collect(),
+                refractory_time: Vec::new(),
+                layout: StateLayout::PackedLif,
+            };
+            let mut ref_spikes = Vec::new();
+            for j in &currents {
+                let mut s = Vec::new();
+                #[allow(clippy::needless_range_loop)]
+                for i in 0..n {
+                    let (v, r) = (&mut reference.voltage[i], &mut reference.refractory_time[i]);
+                    if c.step_one(j[i], v, r) {
+                        s.push(i as u32);
+                    }
+                }
+                ref_spikes.push(s);
             }
             let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-            assert_eq!(
-                bits(&st.voltage),
-                bits(&reference.voltage),
-                "{name}: voltage"
-            );
-            assert_eq!(
-                bits(&st.refractory_time),
-                bits(&reference.refractory_time),
-                "{name}: refractory time"
-            );
+            let expect_r: Vec<f64> = reference
+                .refractory_time
+                .iter()
+                .map(|&r| if r >= dt { r } else { 0.0 })
+                .collect();
+            assert!(expect_r.iter().any(|&r| r > 0.0));
+            for (name, f) in kernel_variants() {
+                let mut st = packed0.clone();
+                let mut out = StepOutput::default();
+                for (k, j) in currents.iter().enumerate() {
+                    f(&lif, dt, j, &mut st, &mut out);
+                    assert_eq!(out.spiked, ref_spikes[k], "{name}, case {case}: step {k}");
+                }
+                assert_eq!(st.layout, StateLayout::PackedLif);
+                let v: Vec<f64> = (0..n).map(|i| st.voltage_at(i)).collect();
+                let r: Vec<f64> = (0..n).map(|i| st.refractory_time_at(i)).collect();
+                assert_eq!(bits(&v), bits(&reference.voltage), "{name}, case {case}");
+                assert_eq!(bits(&r), bits(&expect_r), "{name}, case {case}");
+                // and unpacked, the separate layout carries on from it with the same bits
+                let mut sep = st.clone();
+                sep.unpack();
+                assert_eq!(sep.layout, StateLayout::Separate);
+                assert_eq!(bits(&sep.voltage), bits(&v));
+                assert_eq!(bits(&sep.refractory_time), bits(&r));
+            }
+            assert!(ref_spikes.iter().map(Vec::len).sum::<usize>() > 10_000);
         }
-        assert!(ref_spikes.iter().map(Vec::len).sum::<usize>() > 10_000);
+    }
+
+    /// A packed state given to a LIF whose `min_voltage` is not +0 is unpacked first; an initial
+    /// voltage below 0 keeps the separate layout.
+    #[test]
+    fn packed_layout_only_where_it_is_exact() {
+        let lif = Lif::default();
+        assert_eq!(
+            lif.init_state(vec![0.2, 0.0]).layout,
+            StateLayout::PackedLif
+        );
+        assert_eq!(
+            lif.init_state(vec![0.2, -0.1]).layout,
+            StateLayout::Separate
+        );
+        let mut st = lif.init_state(vec![0.2, 0.9]);
+        let mut out = StepOutput::default();
+        for _ in 0..3 {
+            lif.step(0.001, &[0.0, 60.0], &mut st, &mut out);
+        }
+        let held = st.refractory_time_at(1);
+        assert!(
+            held >= 0.001,
+            "neuron 1 spiked and is refractory: r = {held}"
+        );
+        let other = Lif {
+            min_voltage: -0.5,
+            ..Lif::default()
+        };
+        other.step(0.001, &[-40.0, 60.0], &mut st, &mut out);
+        assert_eq!(st.layout, StateLayout::Separate);
+        assert_eq!(st.refractory_time.len(), 2);
+        assert_eq!(st.refractory_time[1], held - 0.001);
+        assert!(
+            st.voltage[0] < 0.0,
+            "clamped at −0.5, not 0: {}",
+            st.voltage[0]
+        );
     }
 
     /// The kernels' whole / frozen tests on `rn` (`rn <= whole_rn_max`, `rn >= dt`) are

@@ -1006,9 +1006,12 @@ impl Simulator {
                 ProbeSource::EnsembleInput(e) => ps
                     .value
                     .copy_from_slice(&self.ens[*e].input[p.slice.clone()]),
-                ProbeSource::Voltage(e) => ps
-                    .value
-                    .copy_from_slice(&self.ens[*e].state.voltage[p.slice.clone()]),
+                ProbeSource::Voltage(e) => {
+                    let st = &self.ens[*e].state;
+                    for (x, i) in ps.value.iter_mut().zip(p.slice.clone()) {
+                        *x = st.voltage_at(i);
+                    }
+                }
                 ProbeSource::Current(e) => ps
                     .value
                     .copy_from_slice(&self.ens[*e].current[p.slice.clone()]),
