@@ -24,9 +24,9 @@ pub enum StateLayout {
     #[default]
     Separate,
     /// [`Lif`] with `min_voltage` = +0 (Nengo's default), one double per neuron in `voltage`:
-    /// `s >= 0` (or −0, or NaN) is the voltage of a neuron whose next step is a whole one (its
-    /// refractory time r < dt), `s < 0` a neuron held back by its refractory period, `r = −s`
-    /// (≥ dt, or the r ≥ dt it got at its last spike), voltage +0. The LIF kernels then read and
+    /// `s >= 0` (or −0, or NaN) is the voltage of a neuron whose refractory time r is below dt
+    /// (so its next step is a whole one), `s < 0` a neuron with r = −s ≥ dt (its refractory
+    /// period may still hold the next step back) and voltage +0. The LIF kernels then read and
     /// write one array instead of two, with the same spikes and voltages, bit for bit, as in
     /// `Separate` (tested). What is lost is only Nengo's r once it is below dt (it no longer has
     /// any effect then: the step is whole either way, at a constant dt):
@@ -498,8 +498,8 @@ impl LifStep {
             }
         }
         if PACKED {
-            // r >= dt holds the next step back: stored as −r; otherwise the next step is whole
-            // and only the reset voltage +0 matters
+            // r >= dt (it may hold the next step back): stored as −r; below dt the next step is
+            // whole and only the reset voltage +0 matters
             for (k, &i) in idx.iter().take(count).enumerate() {
                 let r = gv[k];
                 vb[i as usize] = if r >= self.dt { -r } else { 0.0 };
