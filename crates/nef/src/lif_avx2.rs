@@ -13,7 +13,9 @@
 //! the voltage (≥ 0) or, negated, the refractory time (< 0): one stream less to read and one less
 //! to write, and fewer instructions (a refractory neuron's voltage is 0 by construction).
 
-use crate::neurons::{LifScratch, LifStep, StateLayout, StepOutput, BLOCK, LANES4};
+use crate::neurons::{
+    refractory_part, LifScratch, LifStep, StateLayout, StepOutput, BLOCK, LANES4,
+};
 use crate::NeuronState;
 use std::arch::x86_64::*;
 
@@ -141,11 +143,7 @@ impl LifStep {
             ..
         } = &mut *sc;
         let vs = &mut state.voltage[..n];
-        let rs: &mut [f64] = if PACKED {
-            &mut []
-        } else {
-            &mut state.refractory_time[..n]
-        };
+        let rs = refractory_part::<PACKED>(&mut state.refractory_time, 0..n);
         let dt = _mm256_set1_pd(self.dt);
         let whole_max = _mm256_set1_pd(self.whole_rn_max);
         let k_full = _mm256_set1_pd(self.k_full);
@@ -157,11 +155,7 @@ impl LifStep {
         for (b, vb) in vs.chunks_mut(BLOCK).enumerate() {
             let start = b * BLOCK;
             let m = vb.len();
-            let rb: &mut [f64] = if PACKED {
-                &mut []
-            } else {
-                &mut rs[start..start + m]
-            };
+            let rb = refractory_part::<PACKED>(rs, start..start + m);
             let m4 = m & !3;
             let (mut count, mut partials) = (0usize, 0usize);
             let mut base = _mm_setzero_si128();

@@ -415,7 +415,7 @@ impl LifStep {
         use crate::fastmath::expm1_small;
         let m = vs.len().min(BLOCK);
         let vs = &mut vs[..m];
-        let rs = if PACKED { &mut [] } else { &mut rs[..m] };
+        let rs = refractory_part::<PACKED>(rs, 0..m);
         let dt = self.dt;
         for i in 0..m {
             let j = j_at(i);
@@ -544,11 +544,7 @@ impl LifStep {
         debug_assert!(!PACKED || self.min_voltage.to_bits() == 0);
         out.spiked.clear();
         let vs = &mut state.voltage[..n];
-        let rs: &mut [f64] = if PACKED {
-            &mut []
-        } else {
-            &mut state.refractory_time[..n]
-        };
+        let rs = refractory_part::<PACKED>(&mut state.refractory_time, 0..n);
         if !self.small {
             for i in 0..n {
                 let spiked = if PACKED {
@@ -574,11 +570,7 @@ impl LifStep {
         for (b, vb) in vs.chunks_mut(BLOCK).enumerate() {
             let start = b * BLOCK;
             let m = vb.len();
-            let rb: &mut [f64] = if PACKED {
-                &mut []
-            } else {
-                &mut rs[start..start + m]
-            };
+            let rb = refractory_part::<PACKED>(rs, start..start + m);
             self.block::<PACKED>(|i| j_at(start + i), vb, rb, js, flags);
             let count = C::compact(&flags[..m], idx);
             self.finish_spikes::<PACKED>(&idx[..count], js, vb, rb, gv, gj);
@@ -586,6 +578,19 @@ impl LifStep {
                 .extend(idx[..count].iter().map(|&i| start as u32 + i));
         }
         put_scratch(sc);
+    }
+}
+
+/// The refractory times `range` of `rs`, or nothing in the packed layout (which has none).
+#[inline(always)]
+pub(crate) fn refractory_part<const PACKED: bool>(
+    rs: &mut [f64],
+    range: std::ops::Range<usize>,
+) -> &mut [f64] {
+    if PACKED {
+        &mut []
+    } else {
+        &mut rs[range]
     }
 }
 
@@ -1156,18 +1161,7 @@ mod tests {
             refractory_time: r0.clone(),
             layout: StateLayout::Separate,
         };
-        let mut ref_spikes = Vec::new();
-        for j in &currents {
-            let mut s = Vec::new();
-            #[allow(clippy::needless_range_loop)]
-            for i in 0..n {
-                let (v, r) = (&mut reference.voltage[i], &mut reference.refractory_time[i]);
-                if c.step_one(j[i], v, r) {
-                    s.push(i as u32);
-                }
-            }
-            ref_spikes.push(s);
-        }
+        let ref_spikes = reference_steps(&c, &mut reference, &currents);
         for (name, f) in kernel_variants() {
             let mut st = NeuronState {
                 voltage: v0.clone(),
@@ -1192,6 +1186,26 @@ mod tests {
             );
         }
         assert!(ref_spikes.iter().map(Vec::len).sum::<usize>() > 10_000);
+    }
+
+    /// `step_one` on every neuron of the separate-layout `state`, for each step's currents; the
+    /// spikes of each step.
+    fn reference_steps(
+        c: &LifStep,
+        state: &mut NeuronState,
+        currents: &[Vec<f64>],
+    ) -> Vec<Vec<u32>> {
+        let st = state;
+        currents
+            .iter()
+            .map(|j| {
+                let cells = st.voltage.iter_mut().zip(st.refractory_time.iter_mut());
+                (0u32..)
+                    .zip(cells.zip(j))
+                    .filter_map(|(i, ((v, r), &ji))| c.step_one(ji, v, r).then_some(i))
+                    .collect()
+            })
+            .collect()
     }
 
     type Variant = fn(&Lif, f64, &[f64], &mut NeuronState, &mut StepOutput);
@@ -1283,18 +1297,7 @@ mod tests {
                 refractory_time: Vec::new(),
                 layout: StateLayout::PackedLif,
             };
-            let mut ref_spikes = Vec::new();
-            for j in &currents {
-                let mut s = Vec::new();
-                #[allow(clippy::needless_range_loop)]
-                for i in 0..n {
-                    let (v, r) = (&mut reference.voltage[i], &mut reference.refractory_time[i]);
-                    if c.step_one(j[i], v, r) {
-                        s.push(i as u32);
-                    }
-                }
-                ref_spikes.push(s);
-            }
+            let ref_spikes = reference_steps(&c, &mut reference, &currents);
             let bits = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
             let expect_r: Vec<f64> = reference
                 .refractory_time
