@@ -35,6 +35,15 @@ pub enum StateLayout {
 }
 
 impl NeuronState {
+    /// [`StateLayout::Separate`] state with the given voltages, none refractory.
+    pub fn separate(voltage: Vec<f64>) -> NeuronState {
+        let n = voltage.len();
+        NeuronState {
+            voltage,
+            refractory_time: vec![0.0; n],
+            layout: StateLayout::Separate,
+        }
+    }
     /// Number of neurons.
     pub fn len(&self) -> usize {
         self.voltage.len()
@@ -161,12 +170,7 @@ pub trait NeuronType: Send + Sync + Debug {
     fn max_rate_intercept(&self, gain: f64, bias: f64) -> (f64, f64);
     /// Initial state for `n` neurons given initial voltages.
     fn init_state(&self, voltage: Vec<f64>) -> NeuronState {
-        let n = voltage.len();
-        NeuronState {
-            voltage,
-            refractory_time: vec![0.0; n],
-            layout: StateLayout::Separate,
-        }
+        NeuronState::separate(voltage)
     }
     /// Advances the population by `dt` seconds with constant input currents `j`.
     fn step(&self, dt: f64, j: &[f64], state: &mut NeuronState, out: &mut StepOutput);
@@ -729,12 +733,7 @@ impl NeuronType for Lif {
                 layout: StateLayout::PackedLif,
             }
         } else {
-            let n = voltage.len();
-            NeuronState {
-                voltage,
-                refractory_time: vec![0.0; n],
-                layout: StateLayout::Separate,
-            }
+            NeuronState::separate(voltage)
         }
     }
     fn step(&self, dt: f64, j: &[f64], state: &mut NeuronState, out: &mut StepOutput) {
@@ -1188,14 +1187,9 @@ mod tests {
         assert!(ref_spikes.iter().map(Vec::len).sum::<usize>() > 10_000);
     }
 
-    /// `step_one` on every neuron of the separate-layout `state`, for each step's currents; the
+    /// `step_one` on every neuron of the separate-layout `st`, for each step's currents; the
     /// spikes of each step.
-    fn reference_steps(
-        c: &LifStep,
-        state: &mut NeuronState,
-        currents: &[Vec<f64>],
-    ) -> Vec<Vec<u32>> {
-        let st = state;
+    fn reference_steps(c: &LifStep, st: &mut NeuronState, currents: &[Vec<f64>]) -> Vec<Vec<u32>> {
         currents
             .iter()
             .map(|j| {
