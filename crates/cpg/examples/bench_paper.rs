@@ -9,14 +9,19 @@
 //! probes read every step; with `--repeat K`, the median of K runs, each of a freshly built
 //! network, also given as `run_s_min`, `run_s_max` and `run_s_all`: the machine's neighbours
 //! move single runs by tens of %), `neurons_total`, `realtime_factor` (simulated s per wall s),
-//! `ms_per_step`, decoder-cache hits/misses, and the gait of the run (`frequency_hz`,
+//! `ms_per_step`, the distribution of single steps' wall times over all runs (`step_ms_p05`,
+//! `step_ms_p50`, `step_ms_p95`, `step_ms_max`: a shared machine's slow spells lengthen some
+//! steps, so the low quantiles show the code's own speed and the spread shows the machine's),
+//! decoder-cache hits/misses, and the gait of the run (`frequency_hz`,
 //! `psi_amplitude_rad` of joint 0, over the last half) so it is visibly oscillating.
 //! `--no-cache` disables the decoder cache (cold build); otherwise the cache from the environment
 //! is used (`SCPG_DECODER_CACHE_DIR`, else ~/.cache/scpg/decoders; warm after a first run).
 
 use clap::Parser;
 use cpg::metrics::gait_report;
-use cpg::{run, CpgInputs, CpgParams, Drives, InitialState, Preset, SpikingCpg, SpikingOptions};
+use cpg::{
+    run_timed, CpgInputs, CpgParams, Drives, InitialState, Preset, SpikingCpg, SpikingOptions,
+};
 use nef::CachePolicy;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -110,14 +115,16 @@ fn real_main(args: &Args) -> Result<(), String> {
     let build_s = t_build.elapsed().as_secs_f64();
     let stats = model.build_stats().cloned().unwrap_or_default();
     let t_run = std::time::Instant::now();
-    let trace = run(&mut model, &inputs, args.seconds).map_err(|e| e.to_string())?;
+    let (trace, mut step_s) =
+        run_timed(&mut model, &inputs, args.seconds).map_err(|e| e.to_string())?;
     let mut runs_s = vec![t_run.elapsed().as_secs_f64()];
     for k in 1..args.repeat {
         let mut again = SpikingCpg::new(params.clone(), inputs.clone(), dt, opts.clone())
             .map_err(|e| e.to_string())?;
         let t_run = std::time::Instant::now();
-        run(&mut again, &inputs, args.seconds).map_err(|e| e.to_string())?;
+        let (_, more) = run_timed(&mut again, &inputs, args.seconds).map_err(|e| e.to_string())?;
         runs_s.push(t_run.elapsed().as_secs_f64());
+        step_s.extend(more);
         let (a, b) = (model.counters().spikes, again.counters().spikes);
         if a != b {
             return Err(format!(
@@ -130,6 +137,8 @@ fn real_main(args: &Args) -> Result<(), String> {
     sorted.sort_by(f64::total_cmp);
     let run_s = median(&sorted);
     let steps = trace.len();
+    step_s.sort_by(f64::total_cmp);
+    let step_ms = |q: f64| 1e3 * quantile(&step_s, q);
     let counters = model.counters();
     let rep = gait_report(&trace, 0.5 * args.seconds, args.seconds + dt);
     let (freq, amp) = match &rep {
@@ -155,6 +164,13 @@ fn real_main(args: &Args) -> Result<(), String> {
         1e3 * run_s / steps as f64,
         args.seconds / run_s
     );
+    println!(
+        "step time over all runs: 5 % {:.4} ms, median {:.4} ms, 95 % {:.4} ms, longest {:.4} ms",
+        step_ms(0.05),
+        step_ms(0.5),
+        step_ms(0.95),
+        step_ms(1.0)
+    );
     match (freq, amp) {
         (Some(f), Some(a)) => println!("oscillating: {f:.4} Hz, joint-0 amplitude {a:.4} rad"),
         _ => println!("not oscillating over the last half: {:?}", rep.err()),
@@ -176,6 +192,10 @@ fn real_main(args: &Args) -> Result<(), String> {
         "run_s_all": runs_s,
         "ms_per_step": 1e3 * run_s / steps as f64,
         "realtime_factor": args.seconds / run_s,
+        "step_ms_p05": step_ms(0.05),
+        "step_ms_p50": step_ms(0.5),
+        "step_ms_p95": step_ms(0.95),
+        "step_ms_max": step_ms(1.0),
         "spikes": counters.spikes,
         "synaptic_events": counters.synaptic_events,
         "frequency_hz": freq,
@@ -183,6 +203,17 @@ fn real_main(args: &Args) -> Result<(), String> {
     });
     println!("{json}");
     Ok(())
+}
+
+/// Quantile `q` ∈ [0, 1] of sorted values, by linear interpolation between the nearest ranks
+/// (NumPy's default).
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let x = q * (sorted.len() - 1) as f64;
+    let (i, f) = (x.floor() as usize, x - x.floor());
+    match sorted.get(i + 1) {
+        Some(&next) => sorted[i] + f * (next - sorted[i]),
+        None => sorted[i],
+    }
 }
 
 /// Median of sorted values (the mean of the middle two for an even count).

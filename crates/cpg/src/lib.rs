@@ -4,7 +4,7 @@
 //!
 //! - [`params`]: [`CpgParams`] with the `paper` and `published` presets and the topology.
 //! - [`inputs`]: drives over time, perturbations, initial state ([`CpgInputs`]).
-//! - [`model`]: the [`Cpg`] trait, [`CpgOutput`], [`Trace`] and [`run`].
+//! - [`model`]: the [`Cpg`] trait, [`CpgOutput`], [`Trace`], [`run`] and [`run_timed`].
 //! - [`maths`]: [`MathsCpg`], the ODE model.
 //! - [`network`]: the NEF network of SPEC §1 for both presets ([`build_network`]).
 //! - [`spiking`]: [`SpikingCpg`], that network on any `nef` backend (LIF, or Direct mode).
@@ -41,7 +41,7 @@ pub use inputs::{
     CpgInputs, DriveSchedule, DriveStep, Drives, InitialState, InputError, Perturbation,
 };
 pub use maths::MathsCpg;
-pub use model::{run, Cpg, CpgError, CpgOutput, Trace};
+pub use model::{run, run_timed, Cpg, CpgError, CpgOutput, Trace};
 pub use network::{build_network, CpgNetwork, DrivePopulation, NetworkOptions};
 pub use params::{
     CouplingEdge, CouplingPair, CpgParams, DriveMap, Dynamics, OutputMode, ParamError, Preset,

@@ -194,6 +194,29 @@ pub fn run<C: Cpg + ?Sized>(
     inputs: &CpgInputs,
     seconds: f64,
 ) -> Result<Trace, CpgError> {
+    run_steps(model, inputs, seconds, None)
+}
+
+/// [`run`], also giving the wall-clock time of every step in seconds (the model's step alone,
+/// not the recording): benchmarks use its distribution to tell the code's speed from a shared
+/// machine's slow spells, which lengthen some steps and not others.
+pub fn run_timed<C: Cpg + ?Sized>(
+    model: &mut C,
+    inputs: &CpgInputs,
+    seconds: f64,
+) -> Result<(Trace, Vec<f64>), CpgError> {
+    let mut step_s = Vec::new();
+    let trace = run_steps(model, inputs, seconds, Some(&mut step_s))?;
+    Ok((trace, step_s))
+}
+
+/// The loop of [`run`] and [`run_timed`]; `step_s` (if any) gets each step's wall time (s).
+fn run_steps<C: Cpg + ?Sized>(
+    model: &mut C,
+    inputs: &CpgInputs,
+    seconds: f64,
+    mut step_s: Option<&mut Vec<f64>>,
+) -> Result<Trace, CpgError> {
     let dt = model.dt_s();
     let n_steps = if seconds.is_finite() && seconds > 0.0 {
         (seconds / dt).round() as usize
@@ -205,11 +228,19 @@ pub fn run<C: Cpg + ?Sized>(
     }
     let p = model.params();
     let mut trace = Trace::new(dt, p.n_oscillators(), p.n_joints(), n_steps);
+    if let Some(v) = step_s.as_deref_mut() {
+        v.clear();
+        v.reserve(n_steps);
+    }
     for _ in 0..n_steps {
         let t = model.time_s();
         let d = inputs.drives.at(t);
         check_drives(d, t)?;
+        let t0 = step_s.is_some().then(std::time::Instant::now);
         let out = model.step(d)?;
+        if let (Some(v), Some(t0)) = (step_s.as_deref_mut(), t0) {
+            v.push(t0.elapsed().as_secs_f64());
+        }
         trace.push(out, d);
     }
     Ok(trace)

@@ -5,8 +5,8 @@ use cpg::metrics::{
     fit_sine, gait_report, lock_error_for, recovery_time, state_disturbance, time_to_lock,
 };
 use cpg::{
-    run, Cpg, CpgError, CpgInputs, CpgParams, DriveSchedule, DriveStep, Drives, InitialState,
-    MathsCpg, Perturbation, Trace,
+    run, run_timed, Cpg, CpgError, CpgInputs, CpgParams, DriveSchedule, DriveStep, Drives,
+    InitialState, MathsCpg, Perturbation, Trace,
 };
 use std::f64::consts::{PI, TAU};
 
@@ -381,6 +381,26 @@ fn deterministic_and_step_interface_matches_run() {
     let i = tr.len() - 1;
     assert!(tr.x[0][i].hypot(tr.y[0][i]) < 0.1);
     assert_eq!(tr.drives[10], Drives::both(0.0));
+}
+
+/// `run_timed` records what `run` does and one wall time per step; a bad duration is the same
+/// error.
+#[test]
+fn run_timed_matches_run_and_times_every_step() {
+    let p = CpgParams::paper();
+    let inputs = CpgInputs::constant(Drives::both(3.0), random(78));
+    let a = simulate(&p, &inputs, 1.5);
+    let mut m = MathsCpg::new(p.clone(), inputs.clone(), DT).unwrap();
+    let (b, step_s) = run_timed(&mut m, &inputs, 1.5).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(step_s.len(), 1500);
+    assert!(step_s.iter().all(|t| t.is_finite() && *t >= 0.0));
+    assert!(step_s.iter().sum::<f64>() > 0.0);
+    let mut m = MathsCpg::new(p, inputs.clone(), DT).unwrap();
+    assert!(matches!(
+        run_timed(&mut m, &inputs, 0.0),
+        Err(CpgError::InvalidDuration { .. })
+    ));
 }
 
 /// A perturbation added during a run acts like one given at construction.
