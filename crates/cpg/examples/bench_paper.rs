@@ -135,7 +135,7 @@ fn real_main(args: &Args) -> Result<(), String> {
     }
     let mut sorted = runs_s.clone();
     sorted.sort_by(f64::total_cmp);
-    let run_s = median(&sorted);
+    let run_s = quantile(&sorted, 0.5);
     let steps = trace.len();
     step_s.sort_by(f64::total_cmp);
     let step_ms = |q: f64| 1e3 * quantile(&step_s, q);
@@ -206,22 +206,12 @@ fn real_main(args: &Args) -> Result<(), String> {
 }
 
 /// Quantile `q` ∈ [0, 1] of sorted values, by linear interpolation between the nearest ranks
-/// (NumPy's default).
+/// (NumPy's default; `q` = 0.5 is the median, the mean of the middle two for an even count).
 fn quantile(sorted: &[f64], q: f64) -> f64 {
     let x = q * (sorted.len() - 1) as f64;
     let (i, f) = (x.floor() as usize, x - x.floor());
     match sorted.get(i + 1) {
         Some(&next) => sorted[i] + f * (next - sorted[i]),
         None => sorted[i],
-    }
-}
-
-/// Median of sorted values (the mean of the middle two for an even count).
-fn median(sorted: &[f64]) -> f64 {
-    let n = sorted.len();
-    if n % 2 == 1 {
-        sorted[n / 2]
-    } else {
-        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
     }
 }
