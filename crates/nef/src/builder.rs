@@ -565,14 +565,19 @@ fn compute_targets(ens: &BuiltEnsemble, job: &mut DecodeJob) -> Result<(), Build
 
 fn ensemble_key(ens: &BuiltEnsemble) -> KeyHasher {
     let mut h = KeyHasher::new();
-    h.str(&ens.neuron.as_ref().map(|t| t.name()).unwrap_or_default())
-        .u64(ens.n_neurons as u64)
-        .u64(ens.dimensions as u64)
-        .f64s(&[ens.radius])
-        .f64s(&ens.gain)
-        .f64s(&ens.bias)
-        .f64s(&ens.encoders)
-        .f64s(&ens.eval_points);
+    h.str(
+        &ens.neuron
+            .as_ref()
+            .map(|t| t.cache_key())
+            .unwrap_or_default(),
+    )
+    .u64(ens.n_neurons as u64)
+    .u64(ens.dimensions as u64)
+    .f64s(&[ens.radius])
+    .f64s(&ens.gain)
+    .f64s(&ens.bias)
+    .f64s(&ens.encoders)
+    .f64s(&ens.eval_points);
     h
 }
 

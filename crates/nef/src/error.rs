@@ -1,5 +1,7 @@
 //! Typed errors of network description, build and simulation.
 
+use std::sync::Arc;
+
 use thiserror::Error;
 
 /// An invalid network description or a failed build: always names the object and the bad value.
@@ -63,6 +65,33 @@ pub enum BuildError {
         /// Its index.
         index: usize,
     },
+    /// A backend (e.g. a chip model) could not build the network; `source` is its own error.
+    #[error("{backend} backend: {source}")]
+    Backend {
+        /// The backend's name, e.g. `loihi`.
+        backend: String,
+        /// The backend's own error.
+        #[source]
+        source: BackendError,
+    },
+    /// The thread pool for the decoder solves could not be created.
+    #[error("could not create a thread pool of {threads} threads: {reason}")]
+    ThreadPool {
+        /// Threads asked for (0 = one per core).
+        threads: usize,
+        /// The operating system's or rayon's reason.
+        reason: String,
+    },
+    /// The simulator's stepping threads could not be started.
+    #[error("could not start {helpers} stepping threads (of {threads}): {reason}")]
+    ThreadTeam {
+        /// Helper threads asked for (the calling thread is the last one).
+        helpers: usize,
+        /// Threads in all.
+        threads: usize,
+        /// The operating system's reason.
+        reason: String,
+    },
     /// The decoder solve failed (e.g. a non-positive pivot in the Cholesky factorisation).
     #[error("{object}: decoder solve failed: {reason}")]
     SolverFailed {
@@ -71,6 +100,40 @@ pub enum BuildError {
         /// Why.
         reason: String,
     },
+}
+
+/// A backend's own build error inside [`BuildError::Backend`]: shared, so the error stays
+/// `Clone`; two are equal when their messages are.
+#[derive(Debug, Clone)]
+pub struct BackendError(pub Arc<dyn std::error::Error + Send + Sync + 'static>);
+
+impl BackendError {
+    /// Wraps a backend's error.
+    pub fn new(e: impl std::error::Error + Send + Sync + 'static) -> Self {
+        BackendError(Arc::new(e))
+    }
+    /// The backend's error, to downcast to its own type.
+    pub fn inner(&self) -> &(dyn std::error::Error + Send + Sync + 'static) {
+        &*self.0
+    }
+}
+
+impl std::fmt::Display for BackendError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::error::Error for BackendError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.0.source()
+    }
+}
+
+impl PartialEq for BackendError {
+    fn eq(&self, other: &Self) -> bool {
+        self.0.to_string() == other.0.to_string()
+    }
 }
 
 /// A failure while simulating: names the object and the time step.

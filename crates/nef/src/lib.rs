@@ -32,9 +32,10 @@ mod team;
 
 pub use builder::{build, BuildOptions, BuildStats, CachePolicy, Model};
 pub use dists::Dist;
-pub use error::{BuildError, SimError};
+pub use error::{BackendError, BuildError, SimError};
 pub use network::*;
-pub use neurons::{Lif, LifRate, NeuronState, NeuronType, StateLayout, StepOutput};
+pub use neurons::{Lif, LifRate, NeuronParams, NeuronState, NeuronType, StateLayout, StepOutput};
 pub use simulator::{
-    cpu_backend, Backend, BackendFactory, ProbeData, SimCounters, SimOptions, Simulator,
+    cpu_backend, Backend, BackendFactory, BackendReport, EnergyReport, ProbeData, SimCounters,
+    SimOptions, Simulator,
 };

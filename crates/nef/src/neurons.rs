@@ -4,17 +4,18 @@
 use std::fmt::Debug;
 
 /// Per-neuron state of a population, struct-of-arrays. Read it through
-/// [`NeuronState::voltage_at`] / [`NeuronState::refractory_time_at`], which know the layout.
+/// [`NeuronState::voltage_at`] / [`NeuronState::refractory_time_at`], which know the layout; a
+/// neuron model of another crate steps it through [`NeuronState::separate_mut`].
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct NeuronState {
     /// Membrane voltage (dimensionless, threshold 1); in [`StateLayout::PackedLif`] the packed
-    /// word of each neuron instead.
-    pub voltage: Vec<f64>,
+    /// word of each neuron instead (so it is not public: the layout decides what it means).
+    pub(crate) voltage: Vec<f64>,
     /// Remaining refractory time in seconds (Nengo lets it run negative; only `dt - r` matters).
     /// Empty in [`StateLayout::PackedLif`].
-    pub refractory_time: Vec<f64>,
+    pub(crate) refractory_time: Vec<f64>,
     /// How the two quantities are stored.
-    pub layout: StateLayout,
+    pub(crate) layout: StateLayout,
 }
 
 /// How a [`NeuronState`] stores voltage and refractory time.
@@ -69,6 +70,20 @@ impl NeuronState {
             StateLayout::PackedLif if self.voltage[i] < 0.0 => -self.voltage[i],
             StateLayout::PackedLif => 0.0,
         }
+    }
+    /// How the state is stored.
+    pub fn layout(&self) -> StateLayout {
+        self.layout
+    }
+    /// Every neuron's membrane voltage (whatever the layout).
+    pub fn voltages(&self) -> Vec<f64> {
+        (0..self.len()).map(|i| self.voltage_at(i)).collect()
+    }
+    /// Voltages and refractory times (s) as two arrays to step in place, exactly as Nengo keeps
+    /// them: unpacks a [`StateLayout::PackedLif`] state first (see [`NeuronState::unpack`]).
+    pub fn separate_mut(&mut self) -> (&mut [f64], &mut [f64]) {
+        self.unpack();
+        (&mut self.voltage, &mut self.refractory_time)
     }
     /// Converts to [`StateLayout::Separate`] (refractory times below dt become 0).
     pub fn unpack(&mut self) {
@@ -137,10 +152,33 @@ impl LifScratch {
     }
 }
 
+/// A neuron model's parameters as data, so that backends and exporters dispatch on the model
+/// without parsing its display name. Models defined outside `nef` report [`NeuronParams::Custom`]
+/// unless they are one of these with the same parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum NeuronParams {
+    /// Nengo's spiking `LIF` (also reported by LIF variants that keep its four parameters and
+    /// differ only in how a chip discretises them, e.g. the Loihi model's `LoihiLif`).
+    Lif(Lif),
+    /// Nengo's `LIFRate`.
+    LifRate(LifRate),
+    /// A model `nef` does not know.
+    Custom,
+}
+
 /// A neuron model: its rate curve (used for decoder solving), its gain/bias map and its step.
 pub trait NeuronType: Send + Sync + Debug {
-    /// Model name with parameters, e.g. `LIF(tau_rc=0.02, tau_ref=0.002)`; also the decoder-cache key.
+    /// Display name with parameters, e.g. `LIF(tau_rc=0.02, tau_ref=0.002, …)`, for messages.
     fn name(&self) -> String;
+    /// A string that identifies the model and every parameter that changes its rate curve
+    /// exactly (bit patterns, not rounded decimals): part of the decoder-cache key. Two models
+    /// with the same key must give the same activities.
+    fn cache_key(&self) -> String;
+    /// The model's parameters as data ([`NeuronParams::Custom`] for a model `nef` does not know).
+    fn params(&self) -> NeuronParams {
+        NeuronParams::Custom
+    }
     /// True when the model emits spikes (decoding is event-driven), false for rate models.
     fn is_spiking(&self) -> bool;
     /// Output scale: a spike has height `amplitude / dt`; a rate is multiplied by it.
@@ -192,6 +230,16 @@ pub trait NeuronType: Send + Sync + Debug {
         encode(bias, enc_t, u, extra, current);
         self.step(dt, current, state, out);
     }
+}
+
+/// A cache key of a model: its kind and the exact bit pattern of each parameter, e.g.
+/// `LIF/3f947ae147ae147b/…` (for [`NeuronType::cache_key`]).
+pub fn bits_key(kind: &str, params: &[f64]) -> String {
+    let mut key = kind.to_string();
+    for p in params {
+        key.push_str(&format!("/{:016x}", p.to_bits()));
+    }
+    key
 }
 
 /// Row-major `n × d` scaled encoders to the dimension-major `d × n` layout of [`encode`].
@@ -696,6 +744,15 @@ impl NeuronType for Lif {
             self.tau_rc, self.tau_ref, self.min_voltage, self.amplitude
         )
     }
+    fn cache_key(&self) -> String {
+        bits_key(
+            "LIF",
+            &[self.tau_rc, self.tau_ref, self.min_voltage, self.amplitude],
+        )
+    }
+    fn params(&self) -> NeuronParams {
+        NeuronParams::Lif(*self)
+    }
     fn check_parameters(&self) -> Result<(), (&'static str, f64, &'static str)> {
         check_lif_parameters(self.tau_rc, self.tau_ref, self.amplitude)?;
         // at or above the threshold the clamp would hold every neuron spiking (and the AVX2
@@ -1001,6 +1058,12 @@ impl NeuronType for LifRate {
             "LIFRate(tau_rc={}, tau_ref={}, amplitude={})",
             self.tau_rc, self.tau_ref, self.amplitude
         )
+    }
+    fn cache_key(&self) -> String {
+        bits_key("LIFRate", &[self.tau_rc, self.tau_ref, self.amplitude])
+    }
+    fn params(&self) -> NeuronParams {
+        NeuronParams::LifRate(*self)
     }
     fn check_parameters(&self) -> Result<(), (&'static str, f64, &'static str)> {
         check_lif_parameters(self.tau_rc, self.tau_ref, self.amplitude)

@@ -96,11 +96,41 @@ pub trait Backend: Send {
     fn n_neurons(&self) -> usize;
     /// Resets to t = 0 with the initial state.
     fn reset(&mut self);
-    /// Backend-specific figures of the run so far, as (name with unit, value) pairs, e.g.
-    /// modelled on-chip time or modelled energy of a chip model. The CPU backend has none.
-    fn report(&self) -> Vec<(String, f64)> {
-        Vec::new()
+    /// A chip model's figures of the run so far (wall-time breakdown, modelled chip time and
+    /// energy); `None` for the CPU backend, which has none.
+    fn report(&self) -> Option<BackendReport> {
+        None
     }
+}
+
+/// What a chip model reports about a run so far ([`Backend::report`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BackendReport {
+    /// Wall time spent building and mapping the network (s).
+    pub setup_wall_s: f64,
+    /// Wall time spent stepping the emulated chip (s).
+    pub execution_wall_s: f64,
+    /// Wall time spent on the host side and its input/output (s).
+    pub host_io_wall_s: f64,
+    /// Modelled time the real chip would take for the steps run so far (s), where the model
+    /// has one.
+    pub modelled_chip_s: Option<f64>,
+    /// Modelled energy of the steps run so far, where the model has one.
+    pub energy: Option<EnergyReport>,
+}
+
+/// Modelled energy of a run (event counts × per-event energies of the chip: a model, not a
+/// measurement), in J.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EnergyReport {
+    /// Neuron (compartment) updates (J).
+    pub neuron_j: f64,
+    /// Synaptic operations (J).
+    pub synaptic_j: f64,
+    /// Spike transmission (J).
+    pub spike_j: f64,
+    /// Sum of the above (J).
+    pub total_j: f64,
 }
 
 /// Builds a backend for a network: (network, dt in s, seed) → backend. Lets crates that know
@@ -485,11 +515,9 @@ impl Simulator {
                 .num_threads(t.unwrap_or(0))
                 .build()
                 .map(Some)
-                .map_err(|e| BuildError::InvalidParameter {
-                    object: "simulator".into(),
-                    field: "threads".into(),
-                    value: format!("{t:?}"),
-                    allowed: format!("a thread pool that can be created ({e})"),
+                .map_err(|e| BuildError::ThreadPool {
+                    threads: t.unwrap_or(0),
+                    reason: e.to_string(),
                 }),
         }
     }
@@ -504,11 +532,10 @@ impl Simulator {
         // small models step on the calling thread alone: no helper threads are started
         let parallel = threads > 1 && model.n_neurons() >= 2000 && n_ens > 1;
         let helpers = if parallel { threads - 1 } else { 0 };
-        let team = crate::team::Team::new(helpers).map_err(|e| BuildError::InvalidParameter {
-            object: "simulator".into(),
-            field: "threads".into(),
-            value: threads.to_string(),
-            allowed: format!("a number of threads that can be started ({e})"),
+        let team = crate::team::Team::new(helpers).map_err(|e| BuildError::ThreadTeam {
+            helpers,
+            threads,
+            reason: e.to_string(),
         })?;
         let mut obj_level = vec![0usize; n_ens + model.nodes.len()];
         for (l, objs) in model.levels.iter().enumerate() {

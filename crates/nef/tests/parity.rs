@@ -102,7 +102,7 @@ fn lif_voltage_traces_match_nengo() {
         } else {
             StateLayout::Separate
         };
-        assert_eq!(st.layout, packed);
+        assert_eq!(st.layout(), packed);
         let mut out = StepOutput::default();
         let mut spikes = 0;
         for s in 0..steps {
@@ -116,7 +116,7 @@ fn lif_voltage_traces_match_nengo() {
                 );
                 // the packed layout (min_voltage 0) keeps Nengo's r while it is at least dt,
                 // 0 below (where it no longer affects the next step)
-                let r_expected = match st.layout {
+                let r_expected = match st.layout() {
                     StateLayout::PackedLif if (rn[s][i] - dt).abs() <= 1e-9 => None,
                     StateLayout::PackedLif if rn[s][i] < dt => Some(0.0),
                     _ => Some(rn[s][i]),

@@ -91,27 +91,15 @@ pub enum NeuroError {
 }
 
 impl NeuroError {
-    /// As a `nef::BuildError` (for [`nef::BackendFactory`]); nef's own errors pass unchanged.
-    pub fn into_build_error(self) -> nef::BuildError {
+    /// As a `nef::BuildError` (for [`nef::BackendFactory`]): nef's own errors pass unchanged,
+    /// the chip model's become [`nef::BuildError::Backend`] with this error as the source.
+    pub fn into_build_error(self, backend: &str) -> nef::BuildError {
         match self {
             NeuroError::Build(e) => e,
-            other => {
-                let object = match &other {
-                    NeuroError::Unsupported { object, .. }
-                    | NeuroError::DoesNotFit { object, .. } => object.clone(),
-                    NeuroError::WeightExponent { block, .. }
-                    | NeuroError::BiasScaling { block, .. }
-                    | NeuroError::DecayTooSmall { block, .. } => block.clone(),
-                    NeuroError::InvalidOption { field, .. } => format!("option {field}"),
-                    NeuroError::Build(_) => unreachable!(),
-                };
-                nef::BuildError::InvalidParameter {
-                    object,
-                    field: "neuromorphic build".into(),
-                    value: other.to_string(),
-                    allowed: "a network the chip model can build".into(),
-                }
-            }
+            other => nef::BuildError::Backend {
+                backend: backend.to_string(),
+                source: nef::BackendError::new(other),
+            },
         }
     }
 }

@@ -103,20 +103,17 @@ pub use loihi::discretize;
 
 /// The figures [`nef::Backend::report`] gives for a chip model: measured wall-clock runtime
 /// breakdown on this machine, modelled on-chip time, and the modelled dynamic energy.
-pub(crate) fn backend_report(rt: &RuntimeBreakdown, en: &EnergyEstimate) -> Vec<(String, f64)> {
-    let mut v = vec![
-        ("setup_wall_s".to_string(), rt.setup_s),
-        ("execution_wall_s".to_string(), rt.execution_s),
-        ("host_io_wall_s".to_string(), rt.host_io_s),
-    ];
-    if let Some(c) = rt.modelled_chip_s {
-        v.push(("modelled_chip_s".to_string(), c));
+pub(crate) fn backend_report(rt: &RuntimeBreakdown, en: &EnergyEstimate) -> nef::BackendReport {
+    nef::BackendReport {
+        setup_wall_s: rt.setup_s,
+        execution_wall_s: rt.execution_s,
+        host_io_wall_s: rt.host_io_s,
+        modelled_chip_s: rt.modelled_chip_s,
+        energy: Some(nef::EnergyReport {
+            neuron_j: en.neuron_j,
+            synaptic_j: en.synaptic_j,
+            spike_j: en.spike_j,
+            total_j: en.total_j,
+        }),
     }
-    v.extend([
-        ("energy_model_neuron_j".to_string(), en.neuron_j),
-        ("energy_model_synaptic_j".to_string(), en.synaptic_j),
-        ("energy_model_spike_j".to_string(), en.spike_j),
-        ("energy_model_total_j".to_string(), en.total_j),
-    ]);
-    v
 }

@@ -228,8 +228,10 @@ impl SpinnakerSim {
         for (i, e) in net.ensembles.iter().enumerate() {
             match &e.neuron_type {
                 NeuronModel::Direct => params.push(None),
-                NeuronModel::Neural(t) => match lif_params(&t.name()) {
-                    Some((rc, rf, 0.0, amp)) => params.push(Some((rc, rf, amp))),
+                NeuronModel::Neural(t) => match lif_params(t.as_ref()) {
+                    Some(l) if l.min_voltage == 0.0 => {
+                        params.push(Some((l.tau_rc, l.tau_ref, l.amplitude)))
+                    }
                     _ => {
                         return Err(NeuroError::Unsupported {
                             object: net.ensemble_name(EnsembleId(i)),
@@ -626,8 +628,8 @@ impl SpinnakerSim {
 }
 
 impl nef::Backend for SpinnakerSim {
-    fn report(&self) -> Vec<(String, f64)> {
-        crate::backend_report(&self.runtime(), &self.energy())
+    fn report(&self) -> Option<nef::BackendReport> {
+        Some(crate::backend_report(&self.runtime(), &self.energy()))
     }
     fn name(&self) -> &str {
         "spinnaker"
@@ -673,7 +675,7 @@ pub fn spinnaker_backend(opts: SpinnakerOptions) -> nef::BackendFactory {
     Arc::new(move |net: &Network, dt: f64, seed: u64| {
         SpinnakerSim::new(net, dt, seed, &opts)
             .map(|s| Box::new(s) as Box<dyn nef::Backend>)
-            .map_err(NeuroError::into_build_error)
+            .map_err(|e| e.into_build_error("spinnaker"))
     })
 }
 

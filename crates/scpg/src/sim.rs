@@ -128,7 +128,7 @@ pub struct RunOutcome {
     /// Which implementation computed the CPG, e.g. `maths-rk4`.
     pub backend: String,
     /// Backend-specific figures at the end of the run (chip models: runtime, energy).
-    pub backend_report: Vec<(String, f64)>,
+    pub backend_report: Option<nef::BackendReport>,
     /// True when every scheduled step ran.
     pub complete: bool,
     /// `finished`, `interrupted` or `error: …`.
@@ -184,8 +184,8 @@ pub trait Brain: Cpg {
         None
     }
     /// Backend-specific figures (chip models: runtime breakdown, modelled energy).
-    fn backend_report(&self) -> Vec<(String, f64)> {
-        Vec::new()
+    fn backend_report(&self) -> Option<nef::BackendReport> {
+        None
     }
 }
 
@@ -195,7 +195,7 @@ impl Brain for cpg::SpikingCpg {
     fn take_spike_steps(&mut self) -> Option<Vec<Vec<Vec<u32>>>> {
         Some(self.take_spikes())
     }
-    fn backend_report(&self) -> Vec<(String, f64)> {
+    fn backend_report(&self) -> Option<nef::BackendReport> {
         self.backend().report()
     }
 }

@@ -17,6 +17,47 @@ use cpg::metrics::{self, GaitReport};
 use serde::Serialize;
 use swim::SwimMetrics;
 
+/// `summary.json`'s form of [`nef::BackendReport`] (flat keys with units).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BackendReportJson {
+    /// Wall time building and mapping the network (s).
+    pub setup_wall_s: f64,
+    /// Wall time stepping the emulated chip (s).
+    pub execution_wall_s: f64,
+    /// Wall time on the host side and its input/output (s).
+    pub host_io_wall_s: f64,
+    /// Modelled time of the real chip (s), where the model has one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub modelled_chip_s: Option<f64>,
+    /// Modelled neuron-update energy (J).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub energy_model_neuron_j: Option<f64>,
+    /// Modelled synaptic-operation energy (J).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub energy_model_synaptic_j: Option<f64>,
+    /// Modelled spike-transmission energy (J).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub energy_model_spike_j: Option<f64>,
+    /// Modelled total energy (J).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub energy_model_total_j: Option<f64>,
+}
+
+impl From<nef::BackendReport> for BackendReportJson {
+    fn from(r: nef::BackendReport) -> Self {
+        BackendReportJson {
+            setup_wall_s: r.setup_wall_s,
+            execution_wall_s: r.execution_wall_s,
+            host_io_wall_s: r.host_io_wall_s,
+            modelled_chip_s: r.modelled_chip_s,
+            energy_model_neuron_j: r.energy.map(|e| e.neuron_j),
+            energy_model_synaptic_j: r.energy.map(|e| e.synaptic_j),
+            energy_model_spike_j: r.energy.map(|e| e.spike_j),
+            energy_model_total_j: r.energy.map(|e| e.total_j),
+        }
+    }
+}
+
 /// Drives of one side pair (unitless).
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct DrivePair {
@@ -129,10 +170,10 @@ pub struct Summary {
     pub neurons_total: usize,
     /// Backend that computed the CPG.
     pub backend: String,
-    /// Backend-specific figures (chip models: `setup_wall_s`, `execution_wall_s`,
-    /// `host_io_wall_s`, `modelled_chip_s`, `energy_model_*_j` — a model of event counts ×
-    /// published per-event energies, not a measurement); empty for the CPU and maths models.
-    pub backend_report: std::collections::BTreeMap<String, f64>,
+    /// A chip model's figures (`setup_wall_s`, `execution_wall_s`, `host_io_wall_s`,
+    /// `modelled_chip_s`, `energy_model_*_j` — a model of event counts × published per-event
+    /// energies, not a measurement); `null` for the CPU and maths models.
+    pub backend_report: Option<BackendReportJson>,
     /// Wall time to build the brain and the body (s).
     pub build_s: f64,
     /// Wall time of the loop (s).
@@ -410,7 +451,7 @@ pub fn summarize(out: &RunOutcome, scn: &Scenario) -> Summary {
         neurons_per_ensemble: scn.cpg.neurons_per_ensemble,
         neurons_total: out.neurons_total,
         backend: out.backend.clone(),
-        backend_report: out.backend_report.iter().cloned().collect(),
+        backend_report: out.backend_report.map(BackendReportJson::from),
         build_s: out.build_s,
         run_s: out.run_s,
         realtime_factor: if out.run_s > 0.0 {

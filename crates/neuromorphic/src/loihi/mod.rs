@@ -227,32 +227,13 @@ pub struct LoihiModel {
     pub n_compartments: usize,
 }
 
-fn parse_params(name: &str) -> Option<(String, Vec<(String, f64)>)> {
-    let open = name.find('(')?;
-    let kind = name[..open].to_string();
-    let inner = name[open + 1..].strip_suffix(')')?;
-    let mut v = Vec::new();
-    for part in inner.split(',') {
-        let (k, x) = part.split_once('=')?;
-        v.push((k.trim().to_string(), x.trim().parse().ok()?));
+/// The LIF parameters of a neuron model ([`nef::NeuronParams::Lif`]: `nef::Lif`, or a LIF
+/// variant such as [`LoihiLif`] that reports them), or `None` for any other model.
+pub fn lif_params(t: &dyn nef::NeuronType) -> Option<nef::Lif> {
+    match t.params() {
+        nef::NeuronParams::Lif(l) => Some(l),
+        _ => None,
     }
-    Some((kind, v))
-}
-
-/// LIF parameters (τ_rc s, τ_ref s, min voltage, amplitude) of a neuron model named by
-/// `nef::Lif::name` or [`LoihiLif::name`], or `None` for any other model.
-pub fn lif_params(name: &str) -> Option<(f64, f64, f64, f64)> {
-    let (kind, kv) = parse_params(name)?;
-    if kind != "LIF" && kind != "LoihiLIF" {
-        return None;
-    }
-    let get = |k: &str, d: f64| kv.iter().find(|(n, _)| n == k).map_or(d, |x| x.1);
-    Some((
-        get("tau_rc", 0.02),
-        get("tau_ref", 0.002),
-        get("min_voltage", 0.0),
-        get("amplitude", 1.0),
-    ))
 }
 
 /// LIF parameters of an ensemble: (τ_rc s, τ_ref s, amplitude).
@@ -273,7 +254,13 @@ pub fn adapt_network(
             params.push(None);
             continue;
         };
-        let Some((tau_rc, tau_ref, min_v, amp)) = lif_params(&t.name()) else {
+        let Some(nef::Lif {
+            tau_rc,
+            tau_ref,
+            min_voltage: min_v,
+            amplitude: amp,
+        }) = lif_params(t.as_ref())
+        else {
             return Err(NeuroError::Unsupported {
                 object: net.ensemble_name(EnsembleId(i)),
                 what: format!("neuron type {}", t.name()),
@@ -1199,8 +1186,8 @@ impl LoihiSim {
 }
 
 impl nef::Backend for LoihiSim {
-    fn report(&self) -> Vec<(String, f64)> {
-        crate::backend_report(&self.runtime(), &self.energy())
+    fn report(&self) -> Option<nef::BackendReport> {
+        Some(crate::backend_report(&self.runtime(), &self.energy()))
     }
     fn name(&self) -> &str {
         "loihi"
@@ -1243,6 +1230,6 @@ pub fn loihi_backend(opts: LoihiOptions) -> nef::BackendFactory {
     Arc::new(move |net: &Network, dt: f64, seed: u64| {
         LoihiSim::new(net, dt, seed, &opts)
             .map(|s| Box::new(s) as Box<dyn nef::Backend>)
-            .map_err(NeuroError::into_build_error)
+            .map_err(|e| e.into_build_error("loihi"))
     })
 }

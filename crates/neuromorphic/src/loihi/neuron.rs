@@ -48,6 +48,22 @@ impl NeuronType for LoihiLif {
             self.tau_rc, self.tau_ref, self.amplitude, self.dt
         )
     }
+    fn cache_key(&self) -> String {
+        nef::neurons::bits_key(
+            "LoihiLIF",
+            &[self.tau_rc, self.tau_ref, self.amplitude, self.dt],
+        )
+    }
+    /// A LIF with these parameters (`min_voltage` 0): Loihi's discretisation is this model's
+    /// own rate curve.
+    fn params(&self) -> nef::NeuronParams {
+        nef::NeuronParams::Lif(nef::Lif {
+            tau_rc: self.tau_rc,
+            tau_ref: self.tau_ref,
+            min_voltage: 0.0,
+            amplitude: self.amplitude,
+        })
+    }
     fn check_parameters(&self) -> Result<(), (&'static str, f64, &'static str)> {
         nef::neurons::check_lif_parameters(self.tau_rc, self.tau_ref, self.amplitude)?;
         if !(self.dt.is_finite() && self.dt > 0.0) {
@@ -101,10 +117,11 @@ impl NeuronType for LoihiLif {
         let tc = discretize_tau_rc(self.tau_rc, dt);
         let tr = discretize_tau_ref(self.tau_ref, dt);
         let k = (-dt / tc).exp_m1();
+        let (voltage, refractory_time) = state.separate_mut();
         for (i, ((&ji, v), r)) in j
             .iter()
-            .zip(state.voltage.iter_mut())
-            .zip(state.refractory_time.iter_mut())
+            .zip(voltage.iter_mut())
+            .zip(refractory_time.iter_mut())
             .enumerate()
         {
             *r -= dt;
