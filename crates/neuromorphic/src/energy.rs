@@ -3,7 +3,7 @@
 //! from RAPL (`/sys/class/powercap`) when the machine exposes it, otherwise reported as
 //! unavailable.
 
-use crate::RunCounters;
+use crate::counters::RunCounters;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 

@@ -14,11 +14,11 @@
 //!   (External/input nodes, Direct ensembles) exchange values with the board every
 //!   `io_period_s` (10 ms, `transmission_period`), held in between.
 
+use crate::counters::RunCounters;
 use crate::error::NeuroError;
 use crate::fixed::S1615;
 use crate::host::{self, HostPart, SendStyle};
 use crate::loihi::lif_params;
-use crate::RunCounters;
 use nef::builder::{Sink, Source};
 use nef::{
     BuildOptions, EnsembleId, Model, Network, NeuronModel, NodeId, NodeOutput, ProbeAttr,
@@ -410,9 +410,9 @@ impl SpinnakerSim {
     /// Runtime breakdown so far: measured wall-clock times on this machine; the modelled
     /// on-chip time is the simulated time (nengo_spinnaker runs the board in real time,
     /// `machine_timestep = dt`).
-    pub fn runtime(&self) -> crate::RuntimeBreakdown {
+    pub fn runtime(&self) -> crate::counters::RuntimeBreakdown {
         let sim = self.n_steps as f64 * self.dt;
-        crate::RuntimeBreakdown {
+        crate::counters::RuntimeBreakdown {
             backend: "spinnaker".into(),
             simulated_s: sim,
             setup_s: self.build_s,
@@ -423,7 +423,7 @@ impl SpinnakerSim {
     }
 
     /// Modelled energy of the run so far (event counts × Stromatias et al. 2013 energies).
-    pub fn energy(&self) -> crate::EnergyEstimate {
+    pub fn energy(&self) -> crate::energy::EnergyEstimate {
         crate::energy::spinnaker_energy(&self.counters)
     }
 

@@ -22,9 +22,9 @@
 pub mod discretize;
 pub mod neuron;
 
+use crate::counters::RunCounters;
 use crate::error::NeuroError;
 use crate::host::{self, HostPart, SendStyle};
-use crate::RunCounters;
 use discretize::*;
 use nef::builder::Source;
 use nef::{
@@ -882,7 +882,7 @@ impl LoihiSim {
 
     /// Runtime breakdown so far: measured wall-clock build, emulator and host time on this
     /// machine, and the modelled on-chip time (Davies et al. 2018 per-operation times).
-    pub fn runtime(&self) -> crate::RuntimeBreakdown {
+    pub fn runtime(&self) -> crate::counters::RuntimeBreakdown {
         let per_core = self
             .mapping
             .rows
@@ -890,7 +890,7 @@ impl LoihiSim {
             .map(|r| r.per_core)
             .max()
             .unwrap_or(0);
-        crate::RuntimeBreakdown {
+        crate::counters::RuntimeBreakdown {
             backend: "loihi".into(),
             simulated_s: self.n_steps as f64 * self.chip.dt,
             setup_s: self.build_s,
@@ -905,7 +905,7 @@ impl LoihiSim {
     }
 
     /// Modelled energy of the run so far (event counts × Davies et al. 2018 energies).
-    pub fn energy(&self) -> crate::EnergyEstimate {
+    pub fn energy(&self) -> crate::energy::EnergyEstimate {
         crate::energy::loihi_energy(&self.counters)
     }
 
