@@ -1,0 +1,528 @@
+//! The chip build (note B.2): blocks of compartments as nengo-loihi 1.1 lays them out (ensemble
+//! blocks, Preset10 decode neurons, non-spiking readout blocks, shared encoder synapses,
+//! larger-τ-wins input filters), then every block and synapse discretised.
+
+use super::adapt::LifParams;
+use super::discretize::*;
+use super::model::{
+    Axon, Block, BlockKind, ChipProbe, InputNeurons, LoihiModel, LoihiOptions, Readout, Syn,
+};
+use crate::error::NeuroError;
+use crate::host::{self, HostPart};
+use nef::builder::Source;
+use nef::{Model, Network, ProbeAttr, Synapse, Target};
+
+/// Preset10DecodeNeurons (note B.2): 10 on/off pairs, intercepts linspace(−1.171, 0.484),
+/// max rates linspace(171.186, 74.620) Hz, LoihiSpikingRectifiedLinear. Returns (gains, biases,
+/// scale) for time step `dt` (s).
+pub fn preset10_decode_neurons(dt: f64) -> (Vec<f64>, Vec<f64>, f64) {
+    let p = 10;
+    // np.linspace: start + k·((stop − start)/(num − 1)), last element exactly stop
+    let lin = |a: f64, b: f64, k: usize| {
+        if k == p - 1 {
+            b
+        } else {
+            k as f64 * ((b - a) / (p - 1) as f64) + a
+        }
+    };
+    let mut gains = Vec::with_capacity(p);
+    let mut biases = Vec::with_capacity(p);
+    let mut total = 0.0;
+    for k in 0..p {
+        let c = lin(-1.171, 0.484, k);
+        let m = lin(171.186, 74.620, k);
+        // SpikingRectifiedLinear.gain_bias: gain = m/(1 − c), bias = −c·gain
+        let g = m / (1.0 - c);
+        let b = -c * g;
+        gains.push(g);
+        biases.push(b);
+        // LoihiSpikingRectifiedLinear rate at x = 1
+        let j = g + b;
+        if j > 0.0 {
+            total += (1.0 / dt) / (1.0 / (j * dt)).ceil();
+        }
+    }
+    let scale = 1.02 * 1.0 / (dt * total);
+    (gains, biases, scale)
+}
+
+struct Builder<'a> {
+    model: &'a Model,
+    dt: f64,
+    opts: &'a LoihiOptions,
+    blocks: Vec<Block>,
+    synapses: Vec<Syn>,
+    block_axons: Vec<Vec<Axon>>,
+    named: Vec<(usize, &'static str, usize)>,
+}
+
+fn empty_disc() -> DiscreteCompartment {
+    DiscreteCompartment {
+        decay_u: 0,
+        decay_v: 0,
+        refract_delay: 1,
+        vth: 0,
+        bias: vec![],
+        bias_man: vec![],
+        bias_exp: vec![],
+        vmin: 0,
+        vmax: 0,
+        w_exp: 0,
+        v_scale: 1.0,
+        b_scale: 1.0,
+        w_scale: 1.0,
+    }
+}
+
+impl Builder<'_> {
+    fn add_block(&mut self, name: String, kind: BlockKind, float: FloatCompartment) -> usize {
+        let n = float.bias.len();
+        self.blocks.push(Block {
+            name,
+            kind,
+            n,
+            float,
+            tau_s: None,
+            disc: empty_disc(),
+            offset: 0,
+        });
+        self.block_axons.push(Vec::new());
+        self.blocks.len() - 1
+    }
+
+    /// `configure_filter`: keeps the larger τ.
+    fn configure_filter(&mut self, b: usize, tau: f64) -> Result<(), NeuroError> {
+        let blk = &mut self.blocks[b];
+        if let Some(t) = blk.tau_s {
+            if tau <= t {
+                return Ok(());
+            }
+        }
+        let d = decay_u_float(tau, self.dt);
+        if (d as f64) <= DECAY_SCALE_TH {
+            return Err(NeuroError::DecayTooSmall {
+                block: blk.name.clone(),
+                what: "current (U)",
+                decay: d as f64,
+                tau_s: tau,
+            });
+        }
+        blk.float.decay_u = d;
+        blk.float.scale_u = true;
+        blk.tau_s = Some(tau);
+        Ok(())
+    }
+
+    fn add_syn(&mut self, name: &str, block: usize, n_axons: usize, w: Vec<f64>) -> usize {
+        self.synapses.push(Syn {
+            name: name.to_string(),
+            block,
+            n_axons,
+            weights_f: w.into_iter().map(|x| x as f32).collect(),
+            weights: vec![],
+            mantissas: vec![],
+            shift: 0,
+            weight_exp: 0,
+            dw_exp: 0,
+        });
+        self.synapses.len() - 1
+    }
+
+    /// Non-spiking 2·d block reading `decoders` (n_pre × d, amplitude/dt folded) from `pre`.
+    fn readout(
+        &mut self,
+        name: String,
+        kind: BlockKind,
+        pre: usize,
+        lw: &[f64],
+        d: usize,
+    ) -> Result<Readout, NeuroError> {
+        let pre_ens = &self.model.ensembles[pre];
+        let n_pre = pre_ens.n_neurons;
+        let radius = pre_ens.radius;
+        let g = 1.0 / radius;
+        let float = FloatCompartment {
+            decay_u: 1.0,
+            decay_v: 1.0,
+            scale_u: true,
+            scale_v: false,
+            refract_delay: 1,
+            vth: self.opts.vth_nonspiking as f32,
+            bias: vec![0.0; 2 * d],
+            vmin: 0.0,
+            vmax: f64::INFINITY,
+        };
+        let b = self.add_block(name, kind, float);
+        let mut w = vec![0.0; n_pre * 2 * d];
+        for i in 0..n_pre {
+            for j in 0..d {
+                w[i * 2 * d + j] = lw[i * d + j] * g;
+                w[i * 2 * d + d + j] = -lw[i * d + j] * g;
+            }
+        }
+        let s = self.add_syn("probe_decoders", b, n_pre, w);
+        self.configure_filter(b, 0.0)?;
+        let pb = self.ens_block(pre);
+        self.block_axons[pb].push(Axon {
+            syn: s,
+            map: (0..n_pre as i32).collect(),
+        });
+        Ok(Readout { block: b, radius })
+    }
+
+    fn ens_block(&self, e: usize) -> usize {
+        self.blocks
+            .iter()
+            .position(|b| b.kind == BlockKind::Ensemble(e))
+            .expect("ensemble block")
+    }
+
+    /// The shared encoder synapse (`decode_neuron_encoders` / `node_encoders`) of a post block.
+    fn encoders_syn(&mut self, post: usize, kind: &'static str, scale: f64) -> usize {
+        let pb = self.ens_block(post);
+        if let Some(&(_, _, s)) = self.named.iter().find(|x| x.0 == pb && x.1 == kind) {
+            return s;
+        }
+        let e = &self.model.ensembles[post];
+        let (n, d) = (e.n_neurons, e.dimensions);
+        let mut w = vec![0.0; 2 * d * n];
+        for j in 0..d {
+            for i in 0..n {
+                let se = e.encoders[i * d + j] * e.gain[i] * scale;
+                w[j * n + i] = se;
+                w[(d + j) * n + i] = -se;
+            }
+        }
+        let s = self.add_syn(kind, pb, 2 * d, w);
+        self.named.push((pb, kind, s));
+        s
+    }
+}
+
+fn decoded_lw(model: &Model, ci: usize) -> Option<(usize, Vec<f64>, usize)> {
+    let c = &model.connections[ci];
+    let Source::Decoded { ens, weights } = &c.source else {
+        return None;
+    };
+    let amp = model.ensembles[*ens]
+        .neuron
+        .as_ref()
+        .map_or(1.0, |t| t.amplitude());
+    let d = c.size_out;
+    // nengo-loihi: scale_matrix(weights, 1/dt), then scale_matrix(weights, amplitude)
+    let inv_dt = 1.0 / model.dt;
+    Some((*ens, weights.iter().map(|w| w * inv_dt * amp).collect(), d))
+}
+
+/// Builds the chip model of `net` (adapted by [`adapt_network`] and built by `nef::build`).
+pub fn build_chip(
+    net: &Network,
+    model: &Model,
+    host: &HostPart,
+    ens_params: &[Option<LifParams>],
+    opts: &LoihiOptions,
+) -> Result<(LoihiModel, Vec<Option<ChipProbe>>), NeuroError> {
+    let dt = model.dt;
+    let mut b = Builder {
+        model,
+        dt,
+        opts,
+        blocks: vec![],
+        synapses: vec![],
+        block_axons: vec![],
+        named: vec![],
+    };
+    let mut ens_block = vec![None; model.ensembles.len()];
+    for (i, e) in model.ensembles.iter().enumerate() {
+        let Some((tau_rc, tau_ref, _amp)) = ens_params[i] else {
+            continue;
+        };
+        let d_v = decay_v_float(tau_rc, dt);
+        if (d_v as f64) <= DECAY_SCALE_TH {
+            return Err(NeuroError::DecayTooSmall {
+                block: e.name.clone(),
+                what: "voltage (V)",
+                decay: d_v as f64,
+                tau_s: tau_rc,
+            });
+        }
+        let float = FloatCompartment {
+            decay_u: 1.0,
+            decay_v: d_v,
+            scale_u: true,
+            scale_v: true,
+            refract_delay: refract_delay(tau_ref, dt),
+            vth: 1.0,
+            bias: e.bias.iter().map(|x| *x as f32).collect(),
+            vmin: 0.0,
+            vmax: f64::INFINITY,
+        };
+        let blk = b.add_block(e.name.clone(), BlockKind::Ensemble(i), float);
+        ens_block[i] = Some(blk);
+    }
+    // configure_default_filter(decode_tau) happens at ensemble build: only if nothing set it,
+    // which is the case here; later configure_filter calls keep the larger tau.
+    for &eb in ens_block.iter().flatten() {
+        b.configure_filter(eb, opts.decode_tau)?;
+    }
+    let (dn_gain, dn_bias, dn_scale) = preset10_decode_neurons(dt);
+    let pairs = dn_gain.len();
+    let mut inputs = Vec::new();
+    for (ci, (pre, post, c)) in net.connections.iter().enumerate() {
+        let pre_chip = host::endpoint_on_chip(net, &pre.target);
+        let post_chip = host::endpoint_on_chip(net, &post.target);
+        let name = net.connection_name(ci);
+        let tau_s = match c.synapse {
+            Synapse::None => 0.0,
+            Synapse::Lowpass(t) => t,
+        };
+        if pre_chip && post_chip {
+            // weights lw: n_src × d (rows = source compartments), axon map for the source
+            let (src_ens, lw, d, src_map) = match decoded_lw(model, ci) {
+                Some((e, lw, d)) => {
+                    let n = model.ensembles[e].n_neurons;
+                    (e, lw, d, (0..n as i32).collect::<Vec<i32>>())
+                }
+                None => {
+                    // neurons → X: transform T (d × slice) · amplitude / dt
+                    let Target::Neurons(e) = pre.target else {
+                        unreachable!("chip pre is an ensemble or its neurons")
+                    };
+                    let n = model.ensembles[e.0].n_neurons;
+                    let sl = pre.slice.clone().unwrap_or(0..n);
+                    let amp = ens_params[e.0].map_or(1.0, |p| p.2);
+                    let d = host::conn_size_out(net, ci);
+                    let k = sl.len();
+                    let mut t = vec![0.0; d * k];
+                    match &c.transform {
+                        nef::Transform::Identity => (0..d).for_each(|j| t[j * k + j] = 1.0),
+                        nef::Transform::Scalar(s) => (0..d).for_each(|j| t[j * k + j] = *s),
+                        nef::Transform::Dense { data, .. } => t.copy_from_slice(data),
+                    }
+                    let mut lw = vec![0.0; k * d];
+                    for i in 0..k {
+                        for j in 0..d {
+                            lw[i * d + j] = t[j * k + i] * (1.0 / dt) * amp;
+                        }
+                    }
+                    let mut map = vec![-1i32; n];
+                    for (a, i) in sl.enumerate() {
+                        map[i] = a as i32;
+                    }
+                    (e.0, lw, d, map)
+                }
+            };
+            let n_rows = lw.len() / d.max(1);
+            let src_block = ens_block[src_ens].expect("chip pre");
+            match post.target {
+                Target::Neurons(pe) => {
+                    let pm = &model.ensembles[pe.0];
+                    if post.slice.as_ref().is_some_and(|r| r.len() != pm.n_neurons) {
+                        return Err(NeuroError::Unsupported {
+                            object: name,
+                            what: "a sliced .neurons post".into(),
+                            backend: "loihi",
+                            hint: "nengo-loihi asserts post_slice == slice(None)".into(),
+                        });
+                    }
+                    let n_post = pm.n_neurons;
+                    let mut w = vec![0.0; n_rows * n_post];
+                    for i in 0..n_rows {
+                        for k in 0..n_post {
+                            w[i * n_post + k] = lw[i * d + k] * pm.gain[k];
+                        }
+                    }
+                    let pb = ens_block[pe.0].expect("chip post");
+                    let s = b.add_syn("neuron_weights", pb, n_rows, w);
+                    b.block_axons[src_block].push(Axon {
+                        syn: s,
+                        map: src_map,
+                    });
+                    b.configure_filter(pb, tau_s)?;
+                }
+                Target::Ensemble(pe) => {
+                    let pm = &model.ensembles[pe.0];
+                    let post_d = pm.dimensions;
+                    let sl = post.slice.clone().unwrap_or(0..post_d);
+                    let g = 1.0 / pm.radius;
+                    let nd = 2 * d * pairs;
+                    let float = FloatCompartment {
+                        decay_u: 1.0,
+                        decay_v: 0.0,
+                        scale_u: true,
+                        scale_v: false,
+                        refract_delay: 1,
+                        vth: 1.0,
+                        bias: (0..nd)
+                            .map(|m| (dn_bias[m / (2 * d)] * dt) as f32)
+                            .collect(),
+                        vmin: 0.0,
+                        vmax: f64::INFINITY,
+                    };
+                    let db = b.add_block(
+                        format!("decode neurons of {name}"),
+                        BlockKind::DecodeNeurons(ci),
+                        float,
+                    );
+                    let mut w = vec![0.0; n_rows * nd];
+                    for i in 0..n_rows {
+                        for k in 0..pairs {
+                            let gk = dn_gain[k] * dt;
+                            for j in 0..d {
+                                let x = lw[i * d + j] * g;
+                                w[i * nd + k * 2 * d + j] = x * gk;
+                                w[i * nd + k * 2 * d + d + j] = -x * gk;
+                            }
+                        }
+                    }
+                    let s = b.add_syn("decoders", db, n_rows, w);
+                    b.block_axons[src_block].push(Axon {
+                        syn: s,
+                        map: src_map,
+                    });
+                    b.configure_filter(db, tau_s)?;
+                    let es = b.encoders_syn(pe.0, "decode_neuron_encoders", dn_scale);
+                    let map = (0..nd)
+                        .map(|m| {
+                            let j = m % d;
+                            let off = (m / d) % 2;
+                            (off * post_d + sl.start + j) as i32
+                        })
+                        .collect();
+                    b.block_axons[db].push(Axon { syn: es, map });
+                    let pb = ens_block[pe.0].expect("chip post");
+                    b.configure_filter(pb, opts.decode_tau)?;
+                }
+                Target::Node(_) => unreachable!("node posts are on the host"),
+            }
+        } else if !pre_chip && post_chip {
+            let Target::Ensemble(pe) = post.target else {
+                unreachable!("host -> .neurons is rejected by the split")
+            };
+            let send = host
+                .sends
+                .iter()
+                .position(|s| s.conn == ci)
+                .expect("send link");
+            let d = host.sends[send].size;
+            let post_d = model.ensembles[pe.0].dimensions;
+            let sl = post.slice.clone().unwrap_or(0..post_d);
+            let es = b.encoders_syn(pe.0, "node_encoders", 1.0);
+            let map = (0..2 * d)
+                .map(|m| ((m / d) * post_d + sl.start + m % d) as i32)
+                .collect();
+            let pb = ens_block[pe.0].expect("chip post");
+            b.configure_filter(pb, opts.decode_tau)?;
+            inputs.push(InputNeurons {
+                send,
+                dims: d,
+                axons: vec![Axon { syn: es, map }],
+            });
+        }
+    }
+    // chip → host outputs, in the order of the host's receive links
+    let mut outputs = Vec::new();
+    for r in &host.recvs {
+        let ci = r.conn;
+        let Some((e, lw, d)) = decoded_lw(model, ci) else {
+            return Err(NeuroError::Unsupported {
+                object: net.connection_name(ci),
+                what: "a .neurons -> host connection".into(),
+                backend: "loihi",
+                hint: "decode from the ensemble instead".into(),
+            });
+        };
+        let ro = b.readout(
+            format!("output of {}", net.connection_name(ci)),
+            BlockKind::Output(ci),
+            e,
+            &lw,
+            d,
+        )?;
+        outputs.push(ro);
+    }
+    // probes on chip objects
+    let mut probe_kinds: Vec<Option<ChipProbe>> = Vec::new();
+    for (pi, p) in net.probes.iter().enumerate() {
+        if host.probes[pi].is_some() {
+            probe_kinds.push(None);
+            continue;
+        }
+        let bp = &model.probes[pi];
+        let e = match p.target.target {
+            Target::Ensemble(e) | Target::Neurons(e) => e.0,
+            Target::Node(_) => unreachable!(),
+        };
+        let eb = ens_block[e].expect("chip ensemble");
+        let k = match (p.attr, &bp.source) {
+            (ProbeAttr::Decoded, nef::builder::ProbeSource::Decoded { weights, .. }) => {
+                let amp = ens_params[e].map_or(1.0, |x| x.2);
+                let d = bp.slice.len();
+                let lw: Vec<f64> = weights.iter().map(|w| w * (1.0 / dt) * amp).collect();
+                ChipProbe::Decoded(b.readout(bp.name.clone(), BlockKind::Probe(pi), e, &lw, d)?)
+            }
+            (ProbeAttr::Spikes, _) => ChipProbe::Spikes {
+                block: eb,
+                height: ens_params[e].map_or(1.0, |x| x.2) / dt,
+            },
+            (ProbeAttr::Voltage, _) => ChipProbe::Voltage { block: eb },
+            (ProbeAttr::Current, _) => ChipProbe::Current { block: eb },
+            (a, _) => {
+                return Err(NeuroError::Unsupported {
+                    object: bp.name.clone(),
+                    what: format!("probe attribute {a:?}"),
+                    backend: "loihi",
+                    hint: "decoded, spikes, voltage or current probes".into(),
+                })
+            }
+        };
+        probe_kinds.push(Some(k));
+    }
+    // discretise every block (w_max over its synapses), then its synapses
+    let mut offset = 0;
+    for bi in 0..b.blocks.len() {
+        let syns: Vec<usize> = (0..b.synapses.len())
+            .filter(|&s| b.synapses[s].block == bi)
+            .collect();
+        let maxes: Vec<f64> = syns
+            .iter()
+            .map(|&s| max_abs_weight(&b.synapses[s].weights_f))
+            .collect();
+        let w_max = maxes.iter().copied().fold(0.0, f64::max);
+        let blk = &mut b.blocks[bi];
+        blk.disc = discretize_compartment(&blk.name, &blk.float, w_max)?;
+        blk.offset = offset;
+        offset += blk.n;
+        let (ws, we) = (blk.disc.w_scale, blk.disc.w_exp);
+        for (&s, &wm) in syns.iter().zip(&maxes) {
+            let syn = &mut b.synapses[s];
+            let (wexp, dw) = synapse_exponents(w_max, wm, we);
+            syn.weight_exp = wexp;
+            syn.dw_exp = dw;
+            syn.weights = discretize_weights(&syn.weights_f, ws, dw, wexp);
+            syn.shift = (6 + (1 + wexp).max(0)) as u32;
+            let sh = syn.shift;
+            syn.mantissas = syn
+                .weights
+                .iter()
+                .map(|&w| {
+                    let m = w >> sh;
+                    debug_assert_eq!(m << sh, w, "weight {w} is not a mantissa << {sh}");
+                    m.clamp(-128, 127) as i8
+                })
+                .collect();
+        }
+    }
+    let probes = probe_kinds;
+    let lm = LoihiModel {
+        dt,
+        blocks: b.blocks,
+        synapses: b.synapses,
+        block_axons: b.block_axons,
+        inputs,
+        outputs,
+        ens_block,
+        n_compartments: offset,
+    };
+    Ok((lm, probes))
+}
