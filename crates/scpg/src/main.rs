@@ -1,5 +1,7 @@
 //! `scpg`: run a scenario into a run folder, list the built-in scenarios, validate a file.
 
+#![forbid(unsafe_code)]
+
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};

@@ -72,6 +72,7 @@
 //! 0.3157 m/s = 0.339 BL/s (body length 0.93 m), lateral head amplitude 0.050 m peak to peak,
 //! mean power 0.544 W, cost of transport 0.083, joint amplitudes 0.233–0.270 rad; 108–150× real time (3 runs).
 
+#![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod body;
