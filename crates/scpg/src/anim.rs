@@ -2,59 +2,17 @@
 //! snapshot strip like the paper's figure of robot configurations (one snapshot every 160 ms),
 //! drawn in a frame that moves with the centre of mass and turns with the mean segment heading.
 
+use crate::draw::{draw_body, fit_aspect, init_fonts, png_and_svg, world_bounds, LEFT, ZONE};
 use crate::output::write_atomic;
-use crate::plots::{fit_aspect, init_fonts, png_bytes, world_bounds, LEFT, ZONE};
 use crate::scenario::Scenario;
 use crate::sim::{BodyRecord, RunRecord};
 use anyhow::{anyhow, Result};
-use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
-use swim::RobotModel;
 
 fn pe<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("drawing: {e:?}")
-}
-
-/// The outline polygon of every segment (world coordinates, m) of one shape sample.
-pub fn body_polygons(model: &RobotModel, shape: &[[f64; 3]]) -> Vec<Vec<(f64, f64)>> {
-    model
-        .segments
-        .iter()
-        .zip(shape)
-        .map(|(seg, p)| {
-            let (s, c) = p[2].sin_cos();
-            seg.outline_m()
-                .iter()
-                .map(|q| (p[0] + c * q[0] - s * q[1], p[1] + s * q[0] + c * q[1]))
-                .collect()
-        })
-        .collect()
-}
-
-/// Draw the robot's segments (filled, head in a darker shade) into a chart.
-pub fn draw_body<DB: DrawingBackend>(
-    chart: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
-    model: &RobotModel,
-    shape: &[[f64; 3]],
-    color: RGBColor,
-) -> Result<()> {
-    for (i, poly) in body_polygons(model, shape).into_iter().enumerate() {
-        let fill = if i == 0 { RGBColor(20, 20, 20) } else { color };
-        chart
-            .draw_series(std::iter::once(Polygon::new(poly.clone(), fill.filled())))
-            .map_err(pe)?;
-        let mut closed = poly;
-        closed.push(closed[0]);
-        chart
-            .draw_series(std::iter::once(PathElement::new(
-                closed,
-                WHITE.stroke_width(1),
-            )))
-            .map_err(pe)?;
-    }
-    Ok(())
 }
 
 fn com_of(b: &BodyRecord, j: usize) -> [f64; 2] {
@@ -253,22 +211,12 @@ pub fn write_snapshots(dir: &Path, rec: &RunRecord, scn: &Scenario) -> Result<Ve
     let b = rec.body.as_ref().ok_or_else(|| anyhow!("no body"))?;
     let t_end = *b.shape_time_s.last().unwrap_or(&0.0);
     let times = snapshot_times(scn, t_end);
-    let (w, h) = (760u32, 34 + 110 * times.len() as u32 + 30);
-    let mut buf = vec![255u8; (w * h * 3) as usize];
-    {
-        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(pe)?;
-        strip(&root, b, &times)?;
-        root.present().map_err(pe)?;
-    }
-    crate::output::write_bytes(&dir.join("snapshots.png"), &png_bytes(&buf, w, h)?)?;
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
-        root.fill(&WHITE).map_err(pe)?;
-        strip(&root, b, &times)?;
-        root.present().map_err(pe)?;
-    }
-    crate::output::write_bytes(&dir.join("snapshots.svg"), svg.as_bytes())?;
-    Ok(vec!["snapshots.png".into(), "snapshots.svg".into()])
+    let size = (760u32, 34 + 110 * times.len() as u32 + 30);
+    Ok(png_and_svg!(
+        pe,
+        dir,
+        "snapshots",
+        size,
+        |r: &DrawingArea<_, Shift>| strip(r, b, &times)
+    ))
 }

@@ -9,15 +9,18 @@
 //! - [`control`]: [`HeadingController`] (paper eqs. 14–15) and its sign convention.
 //! - [`sim`]: the closed loop ([`sim::run`]), the CPG as `Box<dyn cpg::Cpg>` ([`sim::build_cpg`]).
 //! - [`summary`]: the headline numbers ([`Summary`]).
-//! - [`output`], [`plots`], [`anim`]: files of the run folder, all written atomically.
+//! - [`output`], [`plots`], [`anim`]: files of the run folder, all written atomically; [`draw`]:
+//!   the drawing helpers plots and animation share (font, colours, PNG/SVG, bounds, robot outline).
 //! - [`app`]: one run into its folder ([`app::execute`]); [`builtin`]: the scenarios compiled in.
 
+#![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
 pub mod anim;
 pub mod app;
 pub mod builtin;
 pub mod control;
+pub mod draw;
 pub mod output;
 pub mod plots;
 pub mod scenario;

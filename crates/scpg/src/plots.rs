@@ -3,39 +3,16 @@
 //! CPG outputs per oscillator, spike raster, joint angles vs targets, trajectory from above with
 //! the water zones, drives and heading over time.
 
-use crate::output::{sample_indices, write_bytes};
+use crate::draw::{
+    draw_body, fit_aspect, init_fonts, png_and_svg, world_bounds, LEFT, REF, RIGHT, ZONE,
+};
+use crate::output::sample_indices;
 use crate::scenario::Scenario;
 use crate::sim::RunRecord;
 use anyhow::{anyhow, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
-use std::sync::Once;
-
-/// The embedded font (DejaVu Sans, Bitstream Vera licence, `assets/DejaVuSans-LICENSE.txt`).
-pub static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
-
-static FONT_ONCE: Once = Once::new();
-
-/// Register the embedded font as plotters' `sans-serif` (idempotent).
-pub fn init_fonts() {
-    FONT_ONCE.call_once(|| {
-        for style in [FontStyle::Normal, FontStyle::Bold] {
-            // The font is compiled in and known to parse; a failure would be a build defect.
-            plotters::style::register_font("sans-serif", style, FONT)
-                .unwrap_or_else(|_| panic!("embedded DejaVu Sans failed to parse"));
-        }
-    });
-}
-
-/// Colour of the left side / first series.
-pub const LEFT: RGBColor = RGBColor(31, 119, 180);
-/// Colour of the right side / second series.
-pub const RIGHT: RGBColor = RGBColor(214, 39, 40);
-/// Colour of targets / references.
-pub const REF: RGBColor = RGBColor(90, 90, 90);
-/// Colour of water zones.
-pub const ZONE: RGBColor = RGBColor(120, 190, 235);
 
 fn pe<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("plotting: {e:?}")
@@ -130,48 +107,6 @@ pub fn line_chart<DB: DrawingBackend>(
             .map_err(pe)?;
     }
     Ok(())
-}
-
-/// Encode an RGB buffer as PNG bytes.
-pub fn png_bytes(rgb: &[u8], w: u32, h: u32) -> Result<Vec<u8>> {
-    let mut out = Vec::new();
-    {
-        let mut enc = png::Encoder::new(&mut out, w, h);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        enc.set_compression(png::Compression::Best);
-        enc.set_filter(png::FilterType::Paeth);
-        let mut wr = enc.write_header()?;
-        wr.write_image_data(rgb)?;
-    }
-    Ok(out)
-}
-
-/// Draw with `f` into a PNG and an SVG file `<stem>.png` / `<stem>.svg`; returns the file names.
-macro_rules! both {
-    ($dir:expr, $stem:expr, $size:expr, $f:expr) => {{
-        let (w, h) = $size;
-        let mut buf = vec![255u8; (w * h * 3) as usize];
-        {
-            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-            root.fill(&WHITE).map_err(pe)?;
-            $f(&root)?;
-            root.present().map_err(pe)?;
-        }
-        write_bytes(
-            &$dir.join(format!("{}.png", $stem)),
-            &png_bytes(&buf, w, h)?,
-        )?;
-        let mut svg = String::new();
-        {
-            let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
-            root.fill(&WHITE).map_err(pe)?;
-            $f(&root)?;
-            root.present().map_err(pe)?;
-        }
-        write_bytes(&$dir.join(format!("{}.svg", $stem)), svg.as_bytes())?;
-        vec![format!("{}.png", $stem), format!("{}.svg", $stem)]
-    }};
 }
 
 fn side_name(i: usize) -> &'static str {
@@ -338,55 +273,6 @@ fn drives_heading<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Square data bounds that contain the track and the zones near it (m).
-pub fn world_bounds(rec: &RunRecord, scn: &Scenario) -> ((f64, f64), (f64, f64)) {
-    let b = rec.body.as_ref().expect("world bounds need a body");
-    let (mut x0, mut x1, mut y0, mut y1) = (
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-        f64::INFINITY,
-        f64::NEG_INFINITY,
-    );
-    for shape in &b.shape {
-        for p in shape {
-            x0 = x0.min(p[0]);
-            x1 = x1.max(p[0]);
-            y0 = y0.min(p[1]);
-            y1 = y1.max(p[1]);
-        }
-    }
-    let m = 0.25;
-    let (cx0, cx1, cy0, cy1) = (x0 - 1.0, x1 + 1.0, y0 - 1.0, y1 + 1.0);
-    for z in &scn.water.zones {
-        // Zones are shown where they are near the track (clipped to 1 m around it).
-        x0 = x0.min(z.min_m[0].max(cx0));
-        x1 = x1.max(z.max_m[0].min(cx1));
-        y0 = y0.min(z.min_m[1].max(cy0));
-        y1 = y1.max(z.max_m[1].min(cy1));
-    }
-    x0 -= m;
-    x1 += m;
-    y0 -= m;
-    y1 += m;
-    ((x0, x1), (y0, y1))
-}
-
-/// Expand bounds to the aspect ratio w/h of a pixel area.
-pub fn fit_aspect(b: ((f64, f64), (f64, f64)), w: f64, h: f64) -> ((f64, f64), (f64, f64)) {
-    let ((x0, x1), (y0, y1)) = b;
-    let (dx, dy) = (x1 - x0, y1 - y0);
-    let want = w / h;
-    if dx / dy > want {
-        let ny = dx / want;
-        let c = 0.5 * (y0 + y1);
-        ((x0, x1), (c - 0.5 * ny, c + 0.5 * ny))
-    } else {
-        let nx = dy * want;
-        let c = 0.5 * (x0 + x1);
-        ((c - 0.5 * nx, c + 0.5 * nx), (y0, y1))
-    }
-}
-
 /// Trajectory of the head and the centre of mass from above, with the water zones.
 fn trajectory<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
@@ -445,7 +331,7 @@ fn trajectory<DB: DrawingBackend>(
         .label("centre of mass")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RIGHT.stroke_width(2)));
     if let Some(last) = b.shape.last() {
-        crate::anim::draw_body(&mut chart, &b.model, last, RGBColor(60, 60, 60))?;
+        draw_body(&mut chart, &b.model, last, RGBColor(60, 60, 60))?;
     }
     let p0 = s.com_position_m[0];
     chart
@@ -517,20 +403,23 @@ pub fn write_plots(dir: &Path, rec: &RunRecord, scn: &Scenario) -> Result<Vec<St
     if rec.trace.is_empty() {
         return Ok(files);
     }
-    files.extend(both!(
+    files.extend(png_and_svg!(
+        pe,
         dir,
         "cpg_outputs",
         (1100u32, 1500u32),
         |r: &DrawingArea<_, Shift>| cpg_outputs(r, rec, &idx)
     ));
-    files.extend(both!(
+    files.extend(png_and_svg!(
+        pe,
         dir,
         "drives_heading",
         (1000u32, 760u32),
         |r: &DrawingArea<_, Shift>| drives_heading(r, rec, scn, &idx)
     ));
     if rec.spikes.is_some() {
-        files.extend(both!(
+        files.extend(png_and_svg!(
+            pe,
             dir,
             "spike_raster",
             (1000u32, 500u32),
@@ -538,19 +427,21 @@ pub fn write_plots(dir: &Path, rec: &RunRecord, scn: &Scenario) -> Result<Vec<St
         ));
     }
     if rec.body.is_some() {
-        files.extend(both!(
+        files.extend(png_and_svg!(
+            pe,
             dir,
             "joints",
             (1100u32, 1200u32),
             |r: &DrawingArea<_, Shift>| joints(r, rec, &idx)
         ));
         let size = (900u32, 720u32);
-        files.extend(both!(dir, "trajectory", size, |r: &DrawingArea<
-            _,
-            Shift,
-        >| trajectory(
-            r, rec, scn, size
-        )));
+        files.extend(png_and_svg!(
+            pe,
+            dir,
+            "trajectory",
+            size,
+            |r: &DrawingArea<_, Shift>| trajectory(r, rec, scn, size)
+        ));
     }
     Ok(files)
 }
