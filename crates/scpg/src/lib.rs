@@ -29,5 +29,5 @@ pub mod summary;
 
 pub use control::HeadingController;
 pub use scenario::{CpgModel, Scenario, ScenarioError};
-pub use sim::{run, BuiltCpg, Progress, RunOutcome, RunRecord, SimError};
+pub use sim::{run, BuiltCpg, CpgBackend, Progress, RunOutcome, RunRecord, SimError, StopReason};
 pub use summary::Summary;

@@ -5,7 +5,7 @@
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use scpg::{app, builtin, Scenario};
+use scpg::{app, builtin, Scenario, StopReason};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -255,17 +255,17 @@ fn run_cmd(
         f(s.frequency_hz),
         report.dir.display()
     );
-    if report.outcome.stop_reason == "interrupted" {
-        eprintln!("interrupted: the run folder holds what was recorded (complete = false)");
-        return Ok(130);
-    }
-    if !s.complete {
-        bail!(
+    match &report.outcome.stop_reason {
+        StopReason::Finished => Ok(0),
+        StopReason::Interrupted => {
+            eprintln!("interrupted: the run folder holds what was recorded (complete = false)");
+            Ok(130)
+        }
+        StopReason::Error { .. } => bail!(
             "run stopped: {} (the run folder holds what was recorded)",
             s.stop_reason
-        );
+        ),
     }
-    Ok(0)
 }
 
 fn main() {

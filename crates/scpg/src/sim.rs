@@ -14,10 +14,12 @@
 //! both cases what was recorded so far is kept and the run is marked incomplete.
 
 use crate::control::HeadingController;
-use crate::scenario::{CpgModel, InitialKind, Scenario, ScenarioError};
+use crate::scenario::{BackendKind, CpgModel, InitialKind, Scenario, ScenarioError};
 use cpg::{
     Cpg, CpgInputs, CpgParams, DriveSchedule, DriveStep, Drives, InitialState, Perturbation, Trace,
 };
+use serde::{Serialize, Serializer};
+use std::fmt;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 use swim::{Body, BodyConfig, InitialPose, Recording, RobotModel};
@@ -40,6 +42,101 @@ pub enum SimError {
     /// The body could not be built.
     #[error("cannot build the body: {0}")]
     Body(#[from] swim::SwimError),
+}
+
+/// Which part of the closed loop failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoopPart {
+    /// The CPG step.
+    Cpg,
+    /// The body step (PD, drag, physics).
+    Body,
+}
+
+impl fmt::Display for LoopPart {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            LoopPart::Cpg => "cpg",
+            LoopPart::Body => "body",
+        })
+    }
+}
+
+/// Why the closed loop ended. Shown (and written to `summary.json`) as `finished`,
+/// `interrupted` or `error: <part> at step <k> (t = <t> s): <message>`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StopReason {
+    /// Every scheduled step ran.
+    Finished,
+    /// The stop flag (Ctrl-C) ended the loop between steps.
+    Interrupted,
+    /// A step failed; what was recorded before it is kept.
+    Error {
+        /// The part whose step failed.
+        part: LoopPart,
+        /// The step that failed (1-based: step k takes t = (k − 1)·dt to k·dt).
+        step: u64,
+        /// Time at the start of the failed step (s).
+        time_s: f64,
+        /// The error, as the part reported it.
+        message: String,
+    },
+}
+
+impl fmt::Display for StopReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            StopReason::Finished => f.write_str("finished"),
+            StopReason::Interrupted => f.write_str("interrupted"),
+            StopReason::Error {
+                part,
+                step,
+                time_s,
+                message,
+            } => write!(
+                f,
+                "error: {part} at step {step} (t = {time_s:.3} s): {message}"
+            ),
+        }
+    }
+}
+
+impl Serialize for StopReason {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+/// Which implementation computed the CPG: `maths-rk4`, or the spiking network on the
+/// simulator `cpg.backend` names (`cpu`, `loihi`, `spinnaker`). Serialises to that name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CpgBackend {
+    /// The ODE integrated with RK4 (`cpg::MathsCpg`).
+    MathsRk4,
+    /// The spiking network on this simulator.
+    Spiking(BackendKind),
+}
+
+impl CpgBackend {
+    /// The name used in summaries.
+    pub fn name(self) -> &'static str {
+        match self {
+            CpgBackend::MathsRk4 => "maths-rk4",
+            CpgBackend::Spiking(kind) => kind.name(),
+        }
+    }
+}
+
+impl fmt::Display for CpgBackend {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl Serialize for CpgBackend {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(self.name())
+    }
 }
 
 /// Receives progress of the long phases (build, simulation, output writing).
@@ -125,14 +222,14 @@ pub struct RunOutcome {
     pub steps: u64,
     /// Total neurons of the brain (0 for the maths model).
     pub neurons_total: usize,
-    /// Which implementation computed the CPG, e.g. `maths-rk4`.
-    pub backend: String,
+    /// Which implementation computed the CPG.
+    pub backend: CpgBackend,
     /// Backend-specific figures at the end of the run (chip models: runtime, energy).
     pub backend_report: Option<nef::BackendReport>,
     /// True when every scheduled step ran.
     pub complete: bool,
-    /// `finished`, `interrupted` or `error: …`.
-    pub stop_reason: String,
+    /// Why the loop ended.
+    pub stop_reason: StopReason,
 }
 
 /// The CPG inputs of a scenario: schedule, perturbations, initial state.
@@ -206,8 +303,8 @@ pub struct BuiltCpg {
     pub model: Box<dyn Brain>,
     /// Total neurons (0 for the maths model).
     pub neurons_total: usize,
-    /// Backend name for the summary.
-    pub backend: String,
+    /// Which implementation computes the CPG.
+    pub backend: CpgBackend,
 }
 
 /// Build the CPG that `cpg.model` names.
@@ -228,7 +325,7 @@ pub fn build_cpg(
             Ok(BuiltCpg {
                 model: Box::new(m),
                 neurons_total: 0,
-                backend: "maths-rk4".into(),
+                backend: CpgBackend::MathsRk4,
             })
         }
         CpgModel::Spiking => {
@@ -245,14 +342,14 @@ pub fn build_cpg(
                 progress: progress.clone(),
             };
             let backend = match scn.cpg.backend {
-                crate::scenario::BackendKind::Cpu => None,
-                crate::scenario::BackendKind::Loihi => {
+                BackendKind::Cpu => None,
+                BackendKind::Loihi => {
                     Some(neuromorphic::loihi_backend(neuromorphic::LoihiOptions {
                         build,
                         ..Default::default()
                     }))
                 }
-                crate::scenario::BackendKind::Spinnaker => Some(neuromorphic::spinnaker_backend(
+                BackendKind::Spinnaker => Some(neuromorphic::spinnaker_backend(
                     neuromorphic::SpinnakerOptions {
                         build,
                         ..Default::default()
@@ -274,7 +371,8 @@ pub fn build_cpg(
                 }
             })?;
             let neurons_total = m.neurons_total();
-            let backend = m.backend().name().to_string();
+            let backend = CpgBackend::Spiking(scn.cpg.backend);
+            debug_assert_eq!(m.backend().name(), backend.name());
             Ok(BuiltCpg {
                 model: Box::new(m),
                 neurons_total,
@@ -375,7 +473,7 @@ pub fn run_with(
 
     progress.begin("simulate", n_steps as u64);
     let t_run = Instant::now();
-    let mut stop_reason = "finished".to_string();
+    let mut stop_reason = StopReason::Finished;
     let mut steps = 0u64;
     let report_every = 50usize;
     let raster_n = scn.output.raster_neurons;
@@ -404,7 +502,7 @@ pub fn run_with(
     let mut collected_to = 0u64;
     for k in 0..n_steps {
         if stop.load(Ordering::Relaxed) {
-            stop_reason = "interrupted".into();
+            stop_reason = StopReason::Interrupted;
             break;
         }
         let t = k as f64 * scn.dt_s;
@@ -413,7 +511,12 @@ pub fn run_with(
         let out = match brain.step(drives) {
             Ok(o) => o,
             Err(e) => {
-                stop_reason = format!("error: cpg at step {} (t = {t:.3} s): {e}", k + 1);
+                stop_reason = StopReason::Error {
+                    part: LoopPart::Cpg,
+                    step: k as u64 + 1,
+                    time_s: t,
+                    message: e.to_string(),
+                };
                 break;
             }
         };
@@ -421,7 +524,12 @@ pub fn run_with(
             let s = match b.step(&out.psi_rad) {
                 Ok(s) => s,
                 Err(e) => {
-                    stop_reason = format!("error: body at step {} (t = {t:.3} s): {e}", k + 1);
+                    stop_reason = StopReason::Error {
+                        part: LoopPart::Body,
+                        step: k as u64 + 1,
+                        time_s: t,
+                        message: e.to_string(),
+                    };
                     break;
                 }
             };
@@ -473,4 +581,38 @@ pub fn run_with(
         complete: steps as usize == n_steps,
         stop_reason,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn json<T: Serialize>(v: &T) -> String {
+        serde_json::to_string(v).unwrap()
+    }
+
+    #[test]
+    fn stop_reason_and_backend_serialise_to_the_summary_strings() {
+        assert_eq!(json(&StopReason::Finished), "\"finished\"");
+        assert_eq!(json(&StopReason::Interrupted), "\"interrupted\"");
+        let e = StopReason::Error {
+            part: LoopPart::Body,
+            step: 2,
+            time_s: 0.001,
+            message: "unstable simulation".into(),
+        };
+        assert_eq!(
+            e.to_string(),
+            "error: body at step 2 (t = 0.001 s): unstable simulation"
+        );
+        assert_eq!(json(&e), format!("\"{e}\""));
+        assert_eq!(json(&CpgBackend::MathsRk4), "\"maths-rk4\"");
+        for (kind, name) in [
+            (BackendKind::Cpu, "cpu"),
+            (BackendKind::Loihi, "loihi"),
+            (BackendKind::Spinnaker, "spinnaker"),
+        ] {
+            assert_eq!(json(&CpgBackend::Spiking(kind)), format!("\"{name}\""));
+        }
+    }
 }

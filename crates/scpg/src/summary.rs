@@ -12,7 +12,7 @@
 //! * `realtime_factor` = simulated time / wall time of the loop (> 1: faster than real time).
 
 use crate::scenario::Scenario;
-use crate::sim::{RunOutcome, RunRecord};
+use crate::sim::{CpgBackend, RunOutcome, RunRecord, StopReason};
 use cpg::metrics::{self, GaitReport};
 use serde::Serialize;
 use swim::SwimMetrics;
@@ -156,8 +156,8 @@ pub struct Summary {
     pub seed: u64,
     /// True when every step ran.
     pub complete: bool,
-    /// `finished`, `interrupted` or `error: …`.
-    pub stop_reason: String,
+    /// `finished`, `interrupted` or `error: <part> at step <k> (t = <t> s): <message>`.
+    pub stop_reason: StopReason,
     /// Simulated time reached (s).
     pub simulated_s: f64,
     /// `maths` or `spiking`.
@@ -168,8 +168,8 @@ pub struct Summary {
     pub neurons_per_ensemble: usize,
     /// Total neurons (0 for maths).
     pub neurons_total: usize,
-    /// Backend that computed the CPG.
-    pub backend: String,
+    /// Backend that computed the CPG (`maths-rk4`, `cpu`, `loihi`, `spinnaker`).
+    pub backend: CpgBackend,
     /// A chip model's figures (`setup_wall_s`, `execution_wall_s`, `host_io_wall_s`,
     /// `modelled_chip_s`, `energy_model_*_j` — a model of event counts × published per-event
     /// energies, not a measurement); `null` for the CPU and maths models.
@@ -450,7 +450,7 @@ pub fn summarize(out: &RunOutcome, scn: &Scenario) -> Summary {
         preset: format!("{:?}", scn.cpg.preset).to_lowercase(),
         neurons_per_ensemble: scn.cpg.neurons_per_ensemble,
         neurons_total: out.neurons_total,
-        backend: out.backend.clone(),
+        backend: out.backend,
         backend_report: out.backend_report.map(BackendReportJson::from),
         build_s: out.build_s,
         run_s: out.run_s,

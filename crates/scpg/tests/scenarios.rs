@@ -256,10 +256,20 @@ fn an_unstable_simulation_stops_with_an_error_naming_the_time_and_keeps_the_reco
     let stop = AtomicBool::new(false);
     let out = sim::run(&scn, "t", &stop, &mut NoProgress).expect("the run starts");
     assert!(!out.complete);
+    let reason = out.stop_reason.to_string();
     assert!(
-        out.stop_reason.starts_with("error: body at step") && out.stop_reason.contains("t = "),
-        "{}",
-        out.stop_reason
+        matches!(
+            out.stop_reason,
+            scpg::StopReason::Error {
+                part: scpg::sim::LoopPart::Body,
+                ..
+            }
+        ),
+        "{reason}"
+    );
+    assert!(
+        reason.starts_with("error: body at step") && reason.contains("t = "),
+        "{reason}"
     );
     assert_eq!(out.record.trace.len() as u64, out.steps);
     let s = summary::summarize(&out, &scn);
