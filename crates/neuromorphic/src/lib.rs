@@ -33,6 +33,7 @@
 
 #![forbid(unsafe_code)]
 
+pub mod chip;
 pub mod counters;
 pub mod energy;
 pub mod error;
@@ -43,6 +44,7 @@ pub mod mapping;
 pub mod spinnaker;
 pub mod standin;
 
+pub use chip::{ChipModel, ChipSim};
 pub use counters::{RunCounters, RuntimeBreakdown};
 pub use energy::{cpu_energy_rapl, EnergyEstimate, RaplReading};
 pub use error::NeuroError;
@@ -52,20 +54,3 @@ pub use mapping::{map, MapOptions, MappingReport, Target as ChipTarget};
 pub use spinnaker::{spinnaker_backend, SpinnakerOptions, SpinnakerSim};
 
 pub use loihi::discretize;
-
-/// The figures [`nef::Backend::report`] gives for a chip model: measured wall-clock runtime
-/// breakdown on this machine, modelled on-chip time, and the modelled dynamic energy.
-pub(crate) fn backend_report(rt: &RuntimeBreakdown, en: &EnergyEstimate) -> nef::BackendReport {
-    nef::BackendReport {
-        setup_wall_s: rt.setup_s,
-        execution_wall_s: rt.execution_s,
-        host_io_wall_s: rt.host_io_s,
-        modelled_chip_s: rt.modelled_chip_s,
-        energy: Some(nef::EnergyReport {
-            neuron_j: en.neuron_j,
-            synaptic_j: en.synaptic_j,
-            spike_j: en.spike_j,
-            total_j: en.total_j,
-        }),
-    }
-}

@@ -14,11 +14,11 @@
 //!   (External/input nodes, Direct ensembles) exchange values with the board every
 //!   `io_period_s` (10 ms, `transmission_period`), held in between.
 
+use crate::chip::lif_params;
 use crate::counters::RunCounters;
 use crate::error::NeuroError;
 use crate::fixed::S1615;
 use crate::host::{self, HostPart, SendStyle};
-use crate::loihi::lif_params;
 use nef::builder::{Sink, Source};
 use nef::{
     BuildOptions, EnsembleId, Model, Network, NeuronModel, NodeId, NodeOutput, ProbeAttr,
@@ -629,7 +629,7 @@ impl SpinnakerSim {
 
 impl nef::Backend for SpinnakerSim {
     fn report(&self) -> Option<nef::BackendReport> {
-        Some(crate::backend_report(&self.runtime(), &self.energy()))
+        Some(crate::chip::backend_report(&self.runtime(), &self.energy()))
     }
     fn name(&self) -> &str {
         "spinnaker"

@@ -3,20 +3,9 @@
 
 use super::model::LoihiOptions;
 use super::neuron::LoihiLif;
+use crate::chip::{chip_lif_params, LifParams};
 use crate::error::NeuroError;
-use nef::{Dist, EnsembleId, Network, NeuronModel};
-
-/// The LIF parameters of a neuron model ([`nef::NeuronParams::Lif`]: `nef::Lif`, or a LIF
-/// variant such as [`LoihiLif`] that reports them), or `None` for any other model.
-pub fn lif_params(t: &dyn nef::NeuronType) -> Option<nef::Lif> {
-    match t.params() {
-        nef::NeuronParams::Lif(l) => Some(l),
-        _ => None,
-    }
-}
-
-/// LIF parameters of an ensemble: (τ_rc s, τ_ref s, amplitude).
-pub type LifParams = (f64, f64, f64);
+use nef::{Dist, Network, NeuronModel};
 
 /// The network as nengo-loihi builds it: LIF → [`LoihiLif`] (decoders on Loihi rates),
 /// intercepts clipped at `intercept_limit`, zero initial voltages. Returns the adapted network
@@ -26,35 +15,16 @@ pub fn adapt_network(
     dt: f64,
     opts: &LoihiOptions,
 ) -> Result<(Network, Vec<Option<LifParams>>), NeuroError> {
+    let params = chip_lif_params(
+        net,
+        "loihi",
+        "LIF ensembles (mapped to Loihi compartments) or Direct (host)",
+    )?;
     let mut a = net.clone();
-    let mut params = Vec::with_capacity(a.ensembles.len());
-    for (i, e) in a.ensembles.iter_mut().enumerate() {
-        let NeuronModel::Neural(t) = &e.neuron_type else {
-            params.push(None);
+    for (e, p) in a.ensembles.iter_mut().zip(&params) {
+        let Some((tau_rc, tau_ref, amp)) = *p else {
             continue;
         };
-        let Some(nef::Lif {
-            tau_rc,
-            tau_ref,
-            min_voltage: min_v,
-            amplitude: amp,
-        }) = lif_params(t.as_ref())
-        else {
-            return Err(NeuroError::Unsupported {
-                object: net.ensemble_name(EnsembleId(i)),
-                what: format!("neuron type {}", t.name()),
-                backend: "loihi",
-                hint: "LIF ensembles (mapped to Loihi compartments) or Direct (host)".into(),
-            });
-        };
-        if min_v != 0.0 {
-            return Err(NeuroError::Unsupported {
-                object: net.ensemble_name(EnsembleId(i)),
-                what: format!("LIF min_voltage {min_v}"),
-                backend: "loihi",
-                hint: "min_voltage = 0".into(),
-            });
-        }
         e.neuron_type = NeuronModel::neural(LoihiLif::new(tau_rc, tau_ref, amp, dt));
         e.initial_voltage = Dist::Choice(vec![0.0]);
         let lim = opts.intercept_limit;
@@ -67,7 +37,6 @@ pub fn adapt_network(
             Dist::Choice(v) => Dist::Choice(v.iter().map(|x| x.min(lim)).collect()),
             d => d.clone(),
         };
-        params.push(Some((tau_rc, tau_ref, amp)));
     }
     Ok((a, params))
 }

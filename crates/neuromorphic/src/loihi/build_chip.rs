@@ -2,11 +2,11 @@
 //! blocks, Preset10 decode neurons, non-spiking readout blocks, shared encoder synapses,
 //! larger-τ-wins input filters), then every block and synapse discretised.
 
-use super::adapt::LifParams;
 use super::discretize::*;
 use super::model::{
     Axon, Block, BlockKind, ChipProbe, InputNeurons, LoihiModel, LoihiOptions, Readout, Syn,
 };
+use crate::chip::LifParams;
 use crate::error::NeuroError;
 use crate::host::{self, HostPart};
 use nef::builder::Source;

@@ -21,17 +21,21 @@
 //!
 //! Files: `model.rs` (options and the built chip's types), `adapt.rs` (the network adapted as
 //! nengo-loihi builds it), `build_chip.rs` (blocks, decode neurons, synapses, discretisation),
-//! `backend.rs` ([`LoihiSim`] behind `nef::Backend`), [`discretize`], [`neuron`] ([`LoihiLif`]).
+//! `emulator.rs` (the integer step), `backend.rs` ([`LoihiSim`] = [`crate::chip::ChipSim`]
+//! running [`LoihiChip`]), [`discretize`], [`neuron`] ([`LoihiLif`]).
 
 mod adapt;
 mod backend;
 mod build_chip;
 pub mod discretize;
+mod emulator;
 mod model;
 pub mod neuron;
 
-pub use adapt::{adapt_network, lif_params, LifParams};
-pub use backend::{loihi_backend, ChipState, LoihiSim};
+pub use crate::chip::{lif_params, LifParams};
+pub use adapt::adapt_network;
+pub use backend::{loihi_backend, LoihiChip, LoihiSim};
 pub use build_chip::{build_chip, preset10_decode_neurons};
+pub use emulator::ChipState;
 pub use model::*;
 pub use neuron::LoihiLif;
