@@ -19,7 +19,8 @@ use crate::energy::EnergyEstimate;
 use crate::error::NeuroError;
 use crate::host::{self, HostPart};
 use nef::{
-    EnsembleId, Model, Network, NeuronModel, NodeId, ProbeData, ProbeId, SimCounters, SimError,
+    EnsembleId, Model, Network, NeuronModel, NodeId, ProbeAttr, ProbeData, ProbeId, SimCounters,
+    SimError,
 };
 use std::sync::Arc;
 use std::time::Instant;
@@ -395,4 +396,78 @@ pub(crate) fn chip_lif_params(
         params.push(Some((l.tau_rc, l.tau_ref, l.amplitude)));
     }
     Ok(params)
+}
+
+/// What a probe of a chip object reads, as both chip builds take it from the built model.
+pub(crate) enum ProbeRead<'a> {
+    /// Decoded value of ensemble `ens`: its probe decoders (`n × dims`, as solved) and the
+    /// ensemble's spike amplitude (the chip builds fold amplitude/dt into them).
+    Decoded {
+        ens: usize,
+        weights: &'a [f64],
+        dims: usize,
+        amplitude: f64,
+    },
+    /// Spikes of `ens`, each of height `height` (amplitude/dt, 1/s).
+    Spikes { ens: usize, height: f64 },
+    /// Voltages of `ens`.
+    Voltage { ens: usize },
+    /// Input currents of `ens`.
+    Current { ens: usize },
+}
+
+/// What each probe of `net` reads on the chip (`None` for probes the host part runs), with
+/// `params` the ensembles' LIF parameters. A probe attribute not in `supported` is
+/// [`NeuroError::Unsupported`] naming the probe, with `hint` (what the backend records).
+pub(crate) fn chip_probes<'a>(
+    net: &Network,
+    model: &'a Model,
+    host: &HostPart,
+    params: &[Option<LifParams>],
+    supported: &[ProbeAttr],
+    backend: &'static str,
+    hint: &str,
+) -> Result<Vec<Option<ProbeRead<'a>>>, NeuroError> {
+    let dt = model.dt;
+    let mut reads = Vec::with_capacity(net.probes.len());
+    for (pi, p) in net.probes.iter().enumerate() {
+        if host.probes[pi].is_some() {
+            reads.push(None);
+            continue;
+        }
+        let bp = &model.probes[pi];
+        let ens = match p.target.target {
+            nef::Target::Ensemble(e) | nef::Target::Neurons(e) => e.0,
+            nef::Target::Node(_) => unreachable!("node probes are on the host"),
+        };
+        let amplitude = params[ens].map_or(1.0, |x| x.2);
+        let read = match (p.attr, &bp.source) {
+            (a, _) if !supported.contains(&a) => None,
+            (ProbeAttr::Decoded, nef::builder::ProbeSource::Decoded { weights, .. }) => {
+                Some(ProbeRead::Decoded {
+                    ens,
+                    weights,
+                    dims: bp.slice.len(),
+                    amplitude,
+                })
+            }
+            (ProbeAttr::Spikes, _) => Some(ProbeRead::Spikes {
+                ens,
+                height: amplitude / dt,
+            }),
+            (ProbeAttr::Voltage, _) => Some(ProbeRead::Voltage { ens }),
+            (ProbeAttr::Current, _) => Some(ProbeRead::Current { ens }),
+            _ => None,
+        };
+        let Some(read) = read else {
+            return Err(NeuroError::Unsupported {
+                object: bp.name.clone(),
+                what: format!("probe attribute {:?}", p.attr),
+                backend,
+                hint: hint.into(),
+            });
+        };
+        reads.push(Some(read));
+    }
+    Ok(reads)
 }

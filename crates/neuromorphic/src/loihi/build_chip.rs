@@ -6,7 +6,7 @@ use super::discretize::*;
 use super::model::{
     Axon, Block, BlockKind, ChipProbe, InputNeurons, LoihiModel, LoihiOptions, Readout, Syn,
 };
-use crate::chip::LifParams;
+use crate::chip::{chip_probes, LifParams, ProbeRead};
 use crate::error::NeuroError;
 use crate::host::{self, HostPart};
 use nef::builder::Source;
@@ -46,6 +46,7 @@ pub fn preset10_decode_neurons(dt: f64) -> (Vec<f64>, Vec<f64>, f64) {
     (gains, biases, scale)
 }
 
+/// The chip being built: blocks, synapses and axons in nengo-loihi's order.
 struct Builder<'a> {
     model: &'a Model,
     dt: f64,
@@ -53,7 +54,10 @@ struct Builder<'a> {
     blocks: Vec<Block>,
     synapses: Vec<Syn>,
     block_axons: Vec<Vec<Axon>>,
+    /// The shared encoder synapses made so far: (post block, name, synapse).
     named: Vec<(usize, &'static str, usize)>,
+    /// Ensemble index → its block.
+    ens_block: Vec<Option<usize>>,
 }
 
 fn empty_disc() -> DiscreteCompartment {
@@ -214,7 +218,10 @@ fn decoded_lw(model: &Model, ci: usize) -> Option<(usize, Vec<f64>, usize)> {
     Some((*ens, weights.iter().map(|w| w * inv_dt * amp).collect(), d))
 }
 
-/// Builds the chip model of `net` (adapted by [`adapt_network`] and built by `nef::build`).
+/// Builds the chip model of `net` (adapted by [`super::adapt_network`] and built by
+/// `nef::build`): ensemble blocks, then per connection its synapses, decode neurons or host
+/// input neurons, then chip → host output blocks, probes, and the discretisation of every
+/// block and synapse (in that order, as nengo-loihi does: block order sets the offsets).
 pub fn build_chip(
     net: &Network,
     model: &Model,
@@ -222,307 +229,437 @@ pub fn build_chip(
     ens_params: &[Option<LifParams>],
     opts: &LoihiOptions,
 ) -> Result<(LoihiModel, Vec<Option<ChipProbe>>), NeuroError> {
-    let dt = model.dt;
     let mut b = Builder {
         model,
-        dt,
+        dt: model.dt,
         opts,
         blocks: vec![],
         synapses: vec![],
         block_axons: vec![],
         named: vec![],
+        ens_block: vec![None; model.ensembles.len()],
     };
-    let mut ens_block = vec![None; model.ensembles.len()];
-    for (i, e) in model.ensembles.iter().enumerate() {
-        let Some((tau_rc, tau_ref, _amp)) = ens_params[i] else {
-            continue;
-        };
-        let d_v = decay_v_float(tau_rc, dt);
-        if (d_v as f64) <= DECAY_SCALE_TH {
-            return Err(NeuroError::DecayTooSmall {
-                block: e.name.clone(),
-                what: "voltage (V)",
-                decay: d_v as f64,
-                tau_s: tau_rc,
-            });
-        }
-        let float = FloatCompartment {
-            decay_u: 1.0,
-            decay_v: d_v,
-            scale_u: true,
-            scale_v: true,
-            refract_delay: refract_delay(tau_ref, dt),
-            vth: 1.0,
-            bias: e.bias.iter().map(|x| *x as f32).collect(),
-            vmin: 0.0,
-            vmax: f64::INFINITY,
-        };
-        let blk = b.add_block(e.name.clone(), BlockKind::Ensemble(i), float);
-        ens_block[i] = Some(blk);
-    }
-    // configure_default_filter(decode_tau) happens at ensemble build: only if nothing set it,
-    // which is the case here; later configure_filter calls keep the larger tau.
-    for &eb in ens_block.iter().flatten() {
-        b.configure_filter(eb, opts.decode_tau)?;
-    }
-    let (dn_gain, dn_bias, dn_scale) = preset10_decode_neurons(dt);
-    let pairs = dn_gain.len();
-    let mut inputs = Vec::new();
-    for (ci, (pre, post, c)) in net.connections.iter().enumerate() {
-        let pre_chip = host::endpoint_on_chip(net, &pre.target);
-        let post_chip = host::endpoint_on_chip(net, &post.target);
-        let name = net.connection_name(ci);
-        let tau_s = match c.synapse {
-            Synapse::None => 0.0,
-            Synapse::Lowpass(t) => t,
-        };
-        if pre_chip && post_chip {
-            // weights lw: n_src × d (rows = source compartments), axon map for the source
-            let (src_ens, lw, d, src_map) = match decoded_lw(model, ci) {
-                Some((e, lw, d)) => {
-                    let n = model.ensembles[e].n_neurons;
-                    (e, lw, d, (0..n as i32).collect::<Vec<i32>>())
-                }
-                None => {
-                    // neurons → X: transform T (d × slice) · amplitude / dt
-                    let Target::Neurons(e) = pre.target else {
-                        unreachable!("chip pre is an ensemble or its neurons")
-                    };
-                    let n = model.ensembles[e.0].n_neurons;
-                    let sl = pre.slice.clone().unwrap_or(0..n);
-                    let amp = ens_params[e.0].map_or(1.0, |p| p.2);
-                    let d = host::conn_size_out(net, ci);
-                    let k = sl.len();
-                    let mut t = vec![0.0; d * k];
-                    match &c.transform {
-                        nef::Transform::Identity => (0..d).for_each(|j| t[j * k + j] = 1.0),
-                        nef::Transform::Scalar(s) => (0..d).for_each(|j| t[j * k + j] = *s),
-                        nef::Transform::Dense { data, .. } => t.copy_from_slice(data),
-                    }
-                    let mut lw = vec![0.0; k * d];
-                    for i in 0..k {
-                        for j in 0..d {
-                            lw[i * d + j] = t[j * k + i] * (1.0 / dt) * amp;
-                        }
-                    }
-                    let mut map = vec![-1i32; n];
-                    for (a, i) in sl.enumerate() {
-                        map[i] = a as i32;
-                    }
-                    (e.0, lw, d, map)
-                }
-            };
-            let n_rows = lw.len() / d.max(1);
-            let src_block = ens_block[src_ens].expect("chip pre");
-            match post.target {
-                Target::Neurons(pe) => {
-                    let pm = &model.ensembles[pe.0];
-                    if post.slice.as_ref().is_some_and(|r| r.len() != pm.n_neurons) {
-                        return Err(NeuroError::Unsupported {
-                            object: name,
-                            what: "a sliced .neurons post".into(),
-                            backend: "loihi",
-                            hint: "nengo-loihi asserts post_slice == slice(None)".into(),
-                        });
-                    }
-                    let n_post = pm.n_neurons;
-                    let mut w = vec![0.0; n_rows * n_post];
-                    for i in 0..n_rows {
-                        for k in 0..n_post {
-                            w[i * n_post + k] = lw[i * d + k] * pm.gain[k];
-                        }
-                    }
-                    let pb = ens_block[pe.0].expect("chip post");
-                    let s = b.add_syn("neuron_weights", pb, n_rows, w);
-                    b.block_axons[src_block].push(Axon {
-                        syn: s,
-                        map: src_map,
-                    });
-                    b.configure_filter(pb, tau_s)?;
-                }
-                Target::Ensemble(pe) => {
-                    let pm = &model.ensembles[pe.0];
-                    let post_d = pm.dimensions;
-                    let sl = post.slice.clone().unwrap_or(0..post_d);
-                    let g = 1.0 / pm.radius;
-                    let nd = 2 * d * pairs;
-                    let float = FloatCompartment {
-                        decay_u: 1.0,
-                        decay_v: 0.0,
-                        scale_u: true,
-                        scale_v: false,
-                        refract_delay: 1,
-                        vth: 1.0,
-                        bias: (0..nd)
-                            .map(|m| (dn_bias[m / (2 * d)] * dt) as f32)
-                            .collect(),
-                        vmin: 0.0,
-                        vmax: f64::INFINITY,
-                    };
-                    let db = b.add_block(
-                        format!("decode neurons of {name}"),
-                        BlockKind::DecodeNeurons(ci),
-                        float,
-                    );
-                    let mut w = vec![0.0; n_rows * nd];
-                    for i in 0..n_rows {
-                        for k in 0..pairs {
-                            let gk = dn_gain[k] * dt;
-                            for j in 0..d {
-                                let x = lw[i * d + j] * g;
-                                w[i * nd + k * 2 * d + j] = x * gk;
-                                w[i * nd + k * 2 * d + d + j] = -x * gk;
-                            }
-                        }
-                    }
-                    let s = b.add_syn("decoders", db, n_rows, w);
-                    b.block_axons[src_block].push(Axon {
-                        syn: s,
-                        map: src_map,
-                    });
-                    b.configure_filter(db, tau_s)?;
-                    let es = b.encoders_syn(pe.0, "decode_neuron_encoders", dn_scale);
-                    let map = (0..nd)
-                        .map(|m| {
-                            let j = m % d;
-                            let off = (m / d) % 2;
-                            (off * post_d + sl.start + j) as i32
-                        })
-                        .collect();
-                    b.block_axons[db].push(Axon { syn: es, map });
-                    let pb = ens_block[pe.0].expect("chip post");
-                    b.configure_filter(pb, opts.decode_tau)?;
-                }
-                Target::Node(_) => unreachable!("node posts are on the host"),
-            }
-        } else if !pre_chip && post_chip {
-            let Target::Ensemble(pe) = post.target else {
-                unreachable!("host -> .neurons is rejected by the split")
-            };
-            let send = host
-                .sends
-                .iter()
-                .position(|s| s.conn == ci)
-                .expect("send link");
-            let d = host.sends[send].size;
-            let post_d = model.ensembles[pe.0].dimensions;
-            let sl = post.slice.clone().unwrap_or(0..post_d);
-            let es = b.encoders_syn(pe.0, "node_encoders", 1.0);
-            let map = (0..2 * d)
-                .map(|m| ((m / d) * post_d + sl.start + m % d) as i32)
-                .collect();
-            let pb = ens_block[pe.0].expect("chip post");
-            b.configure_filter(pb, opts.decode_tau)?;
-            inputs.push(InputNeurons {
-                send,
-                dims: d,
-                axons: vec![Axon { syn: es, map }],
-            });
-        }
-    }
-    // chip → host outputs, in the order of the host's receive links
-    let mut outputs = Vec::new();
-    for r in &host.recvs {
-        let ci = r.conn;
-        let Some((e, lw, d)) = decoded_lw(model, ci) else {
-            return Err(NeuroError::Unsupported {
-                object: net.connection_name(ci),
-                what: "a .neurons -> host connection".into(),
-                backend: "loihi",
-                hint: "decode from the ensemble instead".into(),
-            });
-        };
-        let ro = b.readout(
-            format!("output of {}", net.connection_name(ci)),
-            BlockKind::Output(ci),
-            e,
-            &lw,
-            d,
-        )?;
-        outputs.push(ro);
-    }
-    // probes on chip objects
-    let mut probe_kinds: Vec<Option<ChipProbe>> = Vec::new();
-    for (pi, p) in net.probes.iter().enumerate() {
-        if host.probes[pi].is_some() {
-            probe_kinds.push(None);
-            continue;
-        }
-        let bp = &model.probes[pi];
-        let e = match p.target.target {
-            Target::Ensemble(e) | Target::Neurons(e) => e.0,
-            Target::Node(_) => unreachable!(),
-        };
-        let eb = ens_block[e].expect("chip ensemble");
-        let k = match (p.attr, &bp.source) {
-            (ProbeAttr::Decoded, nef::builder::ProbeSource::Decoded { weights, .. }) => {
-                let amp = ens_params[e].map_or(1.0, |x| x.2);
-                let d = bp.slice.len();
-                let lw: Vec<f64> = weights.iter().map(|w| w * (1.0 / dt) * amp).collect();
-                ChipProbe::Decoded(b.readout(bp.name.clone(), BlockKind::Probe(pi), e, &lw, d)?)
-            }
-            (ProbeAttr::Spikes, _) => ChipProbe::Spikes {
-                block: eb,
-                height: ens_params[e].map_or(1.0, |x| x.2) / dt,
-            },
-            (ProbeAttr::Voltage, _) => ChipProbe::Voltage { block: eb },
-            (ProbeAttr::Current, _) => ChipProbe::Current { block: eb },
-            (a, _) => {
-                return Err(NeuroError::Unsupported {
-                    object: bp.name.clone(),
-                    what: format!("probe attribute {a:?}"),
-                    backend: "loihi",
-                    hint: "decoded, spikes, voltage or current probes".into(),
-                })
-            }
-        };
-        probe_kinds.push(Some(k));
-    }
-    // discretise every block (w_max over its synapses), then its synapses
-    let mut offset = 0;
-    for bi in 0..b.blocks.len() {
-        let syns: Vec<usize> = (0..b.synapses.len())
-            .filter(|&s| b.synapses[s].block == bi)
-            .collect();
-        let maxes: Vec<f64> = syns
-            .iter()
-            .map(|&s| max_abs_weight(&b.synapses[s].weights_f))
-            .collect();
-        let w_max = maxes.iter().copied().fold(0.0, f64::max);
-        let blk = &mut b.blocks[bi];
-        blk.disc = discretize_compartment(&blk.name, &blk.float, w_max)?;
-        blk.offset = offset;
-        offset += blk.n;
-        let (ws, we) = (blk.disc.w_scale, blk.disc.w_exp);
-        for (&s, &wm) in syns.iter().zip(&maxes) {
-            let syn = &mut b.synapses[s];
-            let (wexp, dw) = synapse_exponents(w_max, wm, we);
-            syn.weight_exp = wexp;
-            syn.dw_exp = dw;
-            syn.weights = discretize_weights(&syn.weights_f, ws, dw, wexp);
-            syn.shift = (6 + (1 + wexp).max(0)) as u32;
-            let sh = syn.shift;
-            syn.mantissas = syn
-                .weights
-                .iter()
-                .map(|&w| {
-                    let m = w >> sh;
-                    debug_assert_eq!(m << sh, w, "weight {w} is not a mantissa << {sh}");
-                    m.clamp(-128, 127) as i8
-                })
-                .collect();
-        }
-    }
-    let probes = probe_kinds;
+    b.ensemble_blocks(ens_params)?;
+    let inputs = b.connections(net, host, ens_params)?;
+    let outputs = b.outputs(net, host)?;
+    let probes = b.probes(net, host, ens_params)?;
+    let n_compartments = b.discretize()?;
     let lm = LoihiModel {
-        dt,
+        dt: model.dt,
         blocks: b.blocks,
         synapses: b.synapses,
         block_axons: b.block_axons,
         inputs,
         outputs,
-        ens_block,
-        n_compartments: offset,
+        ens_block: b.ens_block,
+        n_compartments,
     };
     Ok((lm, probes))
+}
+
+/// Preset10 decode neurons at this dt ([`preset10_decode_neurons`]).
+struct DecodeNeurons {
+    gain: Vec<f64>,
+    bias: Vec<f64>,
+    scale: f64,
+}
+
+/// A chip → chip connection's weights from its source: `lw` is `n_rows × d` (rows = source
+/// compartments, amplitude/dt folded), `map` the axon of each source compartment.
+struct SourceWeights {
+    ens: usize,
+    lw: Vec<f64>,
+    d: usize,
+    map: Vec<i32>,
+}
+
+impl Builder<'_> {
+    /// One LIF block per neural ensemble, with the default `decode_tau` input filter.
+    fn ensemble_blocks(&mut self, ens_params: &[Option<LifParams>]) -> Result<(), NeuroError> {
+        let dt = self.dt;
+        for (i, e) in self.model.ensembles.iter().enumerate() {
+            let Some((tau_rc, tau_ref, _amp)) = ens_params[i] else {
+                continue;
+            };
+            let d_v = decay_v_float(tau_rc, dt);
+            if (d_v as f64) <= DECAY_SCALE_TH {
+                return Err(NeuroError::DecayTooSmall {
+                    block: e.name.clone(),
+                    what: "voltage (V)",
+                    decay: d_v as f64,
+                    tau_s: tau_rc,
+                });
+            }
+            let float = FloatCompartment {
+                decay_u: 1.0,
+                decay_v: d_v,
+                scale_u: true,
+                scale_v: true,
+                refract_delay: refract_delay(tau_ref, dt),
+                vth: 1.0,
+                bias: e.bias.iter().map(|x| *x as f32).collect(),
+                vmin: 0.0,
+                vmax: f64::INFINITY,
+            };
+            let blk = self.add_block(e.name.clone(), BlockKind::Ensemble(i), float);
+            self.ens_block[i] = Some(blk);
+        }
+        // configure_default_filter(decode_tau) happens at ensemble build: only if nothing set
+        // it, which is the case here; later configure_filter calls keep the larger tau.
+        for i in 0..self.ens_block.len() {
+            if let Some(eb) = self.ens_block[i] {
+                self.configure_filter(eb, self.opts.decode_tau)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The synapses (and decode-neuron blocks) of every chip → chip connection and the host
+    /// input neurons of every host → chip connection, in connection order.
+    fn connections(
+        &mut self,
+        net: &Network,
+        host: &HostPart,
+        ens_params: &[Option<LifParams>],
+    ) -> Result<Vec<InputNeurons>, NeuroError> {
+        let (gain, bias, scale) = preset10_decode_neurons(self.dt);
+        let dn = DecodeNeurons { gain, bias, scale };
+        let mut inputs = Vec::new();
+        for (ci, (pre, post, _)) in net.connections.iter().enumerate() {
+            let pre_chip = host::endpoint_on_chip(net, &pre.target);
+            let post_chip = host::endpoint_on_chip(net, &post.target);
+            if pre_chip && post_chip {
+                let src = self.source_weights(net, ci, ens_params);
+                match post.target {
+                    Target::Neurons(pe) => self.neuron_weights(net, ci, src, pe.0)?,
+                    Target::Ensemble(pe) => self.decode_neurons(net, ci, src, pe.0, &dn)?,
+                    Target::Node(_) => unreachable!("node posts are on the host"),
+                }
+            } else if !pre_chip && post_chip {
+                inputs.push(self.host_input(net, host, ci)?);
+            }
+        }
+        Ok(inputs)
+    }
+
+    /// The weights of chip → chip connection `ci` from its source: decoders (decoded
+    /// connection), or the transform of a `.neurons` pre.
+    fn source_weights(
+        &self,
+        net: &Network,
+        ci: usize,
+        ens_params: &[Option<LifParams>],
+    ) -> SourceWeights {
+        let model = self.model;
+        let dt = self.dt;
+        if let Some((ens, lw, d)) = decoded_lw(model, ci) {
+            let n = model.ensembles[ens].n_neurons;
+            let map = (0..n as i32).collect::<Vec<i32>>();
+            return SourceWeights { ens, lw, d, map };
+        }
+        // neurons → X: transform T (d × slice) · amplitude / dt
+        let (pre, _, c) = &net.connections[ci];
+        let Target::Neurons(e) = pre.target else {
+            unreachable!("chip pre is an ensemble or its neurons")
+        };
+        let n = model.ensembles[e.0].n_neurons;
+        let sl = pre.slice.clone().unwrap_or(0..n);
+        let amp = ens_params[e.0].map_or(1.0, |p| p.2);
+        let d = host::conn_size_out(net, ci);
+        let k = sl.len();
+        let mut t = vec![0.0; d * k];
+        match &c.transform {
+            nef::Transform::Identity => (0..d).for_each(|j| t[j * k + j] = 1.0),
+            nef::Transform::Scalar(s) => (0..d).for_each(|j| t[j * k + j] = *s),
+            nef::Transform::Dense { data, .. } => t.copy_from_slice(data),
+        }
+        let mut lw = vec![0.0; k * d];
+        for i in 0..k {
+            for j in 0..d {
+                lw[i * d + j] = t[j * k + i] * (1.0 / dt) * amp;
+            }
+        }
+        let mut map = vec![-1i32; n];
+        for (a, i) in sl.enumerate() {
+            map[i] = a as i32;
+        }
+        SourceWeights {
+            ens: e.0,
+            lw,
+            d,
+            map,
+        }
+    }
+
+    /// A connection into the neurons of `post`: one `neuron_weights` synapse (× the post's
+    /// gains), filtered with the connection's τ.
+    fn neuron_weights(
+        &mut self,
+        net: &Network,
+        ci: usize,
+        src: SourceWeights,
+        post: usize,
+    ) -> Result<(), NeuroError> {
+        let (_, post_ep, c) = &net.connections[ci];
+        let pm = &self.model.ensembles[post];
+        if post_ep
+            .slice
+            .as_ref()
+            .is_some_and(|r| r.len() != pm.n_neurons)
+        {
+            return Err(NeuroError::Unsupported {
+                object: net.connection_name(ci),
+                what: "a sliced .neurons post".into(),
+                backend: "loihi",
+                hint: "nengo-loihi asserts post_slice == slice(None)".into(),
+            });
+        }
+        let (lw, d) = (&src.lw, src.d);
+        let n_rows = lw.len() / d.max(1);
+        let n_post = pm.n_neurons;
+        let mut w = vec![0.0; n_rows * n_post];
+        for i in 0..n_rows {
+            for k in 0..n_post {
+                w[i * n_post + k] = lw[i * d + k] * pm.gain[k];
+            }
+        }
+        let src_block = self.ens_block[src.ens].expect("chip pre");
+        let pb = self.ens_block[post].expect("chip post");
+        let s = self.add_syn("neuron_weights", pb, n_rows, w);
+        self.block_axons[src_block].push(Axon {
+            syn: s,
+            map: src.map,
+        });
+        self.configure_filter(pb, synapse_tau(c.synapse))
+    }
+
+    /// A decoded connection into ensemble `post`: a block of 2·d·10 on/off decode neurons
+    /// (`decoders` synapse, the connection's τ) feeding the post's shared
+    /// `decode_neuron_encoders` synapse (`decode_tau`).
+    fn decode_neurons(
+        &mut self,
+        net: &Network,
+        ci: usize,
+        src: SourceWeights,
+        post: usize,
+        dn: &DecodeNeurons,
+    ) -> Result<(), NeuroError> {
+        let dt = self.dt;
+        let (_, post_ep, c) = &net.connections[ci];
+        let (lw, d) = (&src.lw, src.d);
+        let n_rows = lw.len() / d.max(1);
+        let pairs = dn.gain.len();
+        let pm = &self.model.ensembles[post];
+        let post_d = pm.dimensions;
+        let sl = post_ep.slice.clone().unwrap_or(0..post_d);
+        let g = 1.0 / pm.radius;
+        let nd = 2 * d * pairs;
+        let float = FloatCompartment {
+            decay_u: 1.0,
+            decay_v: 0.0,
+            scale_u: true,
+            scale_v: false,
+            refract_delay: 1,
+            vth: 1.0,
+            bias: (0..nd)
+                .map(|m| (dn.bias[m / (2 * d)] * dt) as f32)
+                .collect(),
+            vmin: 0.0,
+            vmax: f64::INFINITY,
+        };
+        let db = self.add_block(
+            format!("decode neurons of {}", net.connection_name(ci)),
+            BlockKind::DecodeNeurons(ci),
+            float,
+        );
+        let mut w = vec![0.0; n_rows * nd];
+        for i in 0..n_rows {
+            for k in 0..pairs {
+                let gk = dn.gain[k] * dt;
+                for j in 0..d {
+                    let x = lw[i * d + j] * g;
+                    w[i * nd + k * 2 * d + j] = x * gk;
+                    w[i * nd + k * 2 * d + d + j] = -x * gk;
+                }
+            }
+        }
+        let src_block = self.ens_block[src.ens].expect("chip pre");
+        let s = self.add_syn("decoders", db, n_rows, w);
+        self.block_axons[src_block].push(Axon {
+            syn: s,
+            map: src.map,
+        });
+        self.configure_filter(db, synapse_tau(c.synapse))?;
+        let es = self.encoders_syn(post, "decode_neuron_encoders", dn.scale);
+        let map = (0..nd)
+            .map(|m| {
+                let j = m % d;
+                let off = (m / d) % 2;
+                (off * post_d + sl.start + j) as i32
+            })
+            .collect();
+        self.block_axons[db].push(Axon { syn: es, map });
+        let pb = self.ens_block[post].expect("chip post");
+        self.configure_filter(pb, self.opts.decode_tau)
+    }
+
+    /// Host → chip connection `ci`: on/off input neurons into the post's shared
+    /// `node_encoders` synapse (`decode_tau`).
+    fn host_input(
+        &mut self,
+        net: &Network,
+        host: &HostPart,
+        ci: usize,
+    ) -> Result<InputNeurons, NeuroError> {
+        let (_, post, _) = &net.connections[ci];
+        let Target::Ensemble(pe) = post.target else {
+            unreachable!("host -> .neurons is rejected by the split")
+        };
+        let send = host
+            .sends
+            .iter()
+            .position(|s| s.conn == ci)
+            .expect("send link");
+        let d = host.sends[send].size;
+        let post_d = self.model.ensembles[pe.0].dimensions;
+        let sl = post.slice.clone().unwrap_or(0..post_d);
+        let es = self.encoders_syn(pe.0, "node_encoders", 1.0);
+        let map = (0..2 * d)
+            .map(|m| ((m / d) * post_d + sl.start + m % d) as i32)
+            .collect();
+        let pb = self.ens_block[pe.0].expect("chip post");
+        self.configure_filter(pb, self.opts.decode_tau)?;
+        Ok(InputNeurons {
+            send,
+            dims: d,
+            axons: vec![Axon { syn: es, map }],
+        })
+    }
+
+    /// Chip → host output blocks, in the order of the host's receive links.
+    fn outputs(&mut self, net: &Network, host: &HostPart) -> Result<Vec<Readout>, NeuroError> {
+        let mut outputs = Vec::new();
+        for r in &host.recvs {
+            let ci = r.conn;
+            let Some((e, lw, d)) = decoded_lw(self.model, ci) else {
+                return Err(NeuroError::Unsupported {
+                    object: net.connection_name(ci),
+                    what: "a .neurons -> host connection".into(),
+                    backend: "loihi",
+                    hint: "decode from the ensemble instead".into(),
+                });
+            };
+            let ro = self.readout(
+                format!("output of {}", net.connection_name(ci)),
+                BlockKind::Output(ci),
+                e,
+                &lw,
+                d,
+            )?;
+            outputs.push(ro);
+        }
+        Ok(outputs)
+    }
+
+    /// The chip's probes: decoded probes read a non-spiking block of their own; spikes,
+    /// voltages and currents read the ensemble's block.
+    fn probes(
+        &mut self,
+        net: &Network,
+        host: &HostPart,
+        ens_params: &[Option<LifParams>],
+    ) -> Result<Vec<Option<ChipProbe>>, NeuroError> {
+        let dt = self.dt;
+        let model = self.model;
+        let reads = chip_probes(
+            net,
+            model,
+            host,
+            ens_params,
+            &[
+                ProbeAttr::Decoded,
+                ProbeAttr::Spikes,
+                ProbeAttr::Voltage,
+                ProbeAttr::Current,
+            ],
+            "loihi",
+            "decoded, spikes, voltage or current probes",
+        )?;
+        let mut probes = Vec::with_capacity(reads.len());
+        for (pi, read) in reads.into_iter().enumerate() {
+            let Some(read) = read else {
+                probes.push(None);
+                continue;
+            };
+            let block = |e: usize| self.ens_block[e].expect("chip ensemble");
+            let k = match read {
+                ProbeRead::Decoded {
+                    ens,
+                    weights,
+                    dims,
+                    amplitude,
+                } => {
+                    let lw: Vec<f64> = weights.iter().map(|w| w * (1.0 / dt) * amplitude).collect();
+                    let name = model.probes[pi].name.clone();
+                    ChipProbe::Decoded(self.readout(name, BlockKind::Probe(pi), ens, &lw, dims)?)
+                }
+                ProbeRead::Spikes { ens, height } => ChipProbe::Spikes {
+                    block: block(ens),
+                    height,
+                },
+                ProbeRead::Voltage { ens } => ChipProbe::Voltage { block: block(ens) },
+                ProbeRead::Current { ens } => ChipProbe::Current { block: block(ens) },
+            };
+            probes.push(Some(k));
+        }
+        Ok(probes)
+    }
+
+    /// Discretises every block (w_max over its synapses), then its synapses, and lays the
+    /// blocks out one after another; returns the total compartments.
+    fn discretize(&mut self) -> Result<usize, NeuroError> {
+        let mut offset = 0;
+        for bi in 0..self.blocks.len() {
+            let syns: Vec<usize> = (0..self.synapses.len())
+                .filter(|&s| self.synapses[s].block == bi)
+                .collect();
+            let maxes: Vec<f64> = syns
+                .iter()
+                .map(|&s| max_abs_weight(&self.synapses[s].weights_f))
+                .collect();
+            let w_max = maxes.iter().copied().fold(0.0, f64::max);
+            let blk = &mut self.blocks[bi];
+            blk.disc = discretize_compartment(&blk.name, &blk.float, w_max)?;
+            blk.offset = offset;
+            offset += blk.n;
+            let (ws, we) = (blk.disc.w_scale, blk.disc.w_exp);
+            for (&s, &wm) in syns.iter().zip(&maxes) {
+                let syn = &mut self.synapses[s];
+                let (wexp, dw) = synapse_exponents(w_max, wm, we);
+                syn.weight_exp = wexp;
+                syn.dw_exp = dw;
+                syn.weights = discretize_weights(&syn.weights_f, ws, dw, wexp);
+                syn.shift = (6 + (1 + wexp).max(0)) as u32;
+                let sh = syn.shift;
+                syn.mantissas = syn
+                    .weights
+                    .iter()
+                    .map(|&w| {
+                        let m = w >> sh;
+                        debug_assert_eq!(m << sh, w, "weight {w} is not a mantissa << {sh}");
+                        m.clamp(-128, 127) as i8
+                    })
+                    .collect();
+            }
+        }
+        Ok(offset)
+    }
+}
+
+/// A connection synapse's filter τ (s): 0 for `Synapse::None`.
+fn synapse_tau(s: Synapse) -> f64 {
+    match s {
+        Synapse::None => 0.0,
+        Synapse::Lowpass(t) => t,
+    }
 }
