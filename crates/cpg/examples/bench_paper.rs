@@ -20,7 +20,8 @@
 use clap::Parser;
 use cpg::metrics::gait_report;
 use cpg::{
-    run_timed, CpgInputs, CpgParams, Drives, InitialState, Preset, SpikingCpg, SpikingOptions,
+    run_timed, BackendChoice, CpgInputs, CpgParams, Drives, InitialState, Preset, SpikingCpg,
+    SpikingOptions,
 };
 use nef::CachePolicy;
 use std::process::ExitCode;
@@ -83,7 +84,8 @@ fn real_main(args: &Args) -> Result<(), String> {
     if args.repeat == 0 {
         return Err("--repeat 0: expected an integer >= 1".into());
     }
-    let params = CpgParams::from_preset(preset);
+    let mut params = CpgParams::from_preset(preset);
+    params.network.neurons_per_ensemble = args.neurons;
     let initial = match preset {
         Preset::Paper => InitialState::Random {
             seed: args.seed,
@@ -95,17 +97,20 @@ fn real_main(args: &Args) -> Result<(), String> {
     let solved = Arc::new(AtomicUsize::new(0));
     let s2 = solved.clone();
     let opts = SpikingOptions {
-        neurons_per_ensemble: Some(args.neurons),
         seed: args.seed,
-        threads: args.threads,
-        cache: if args.no_cache {
-            CachePolicy::Disabled
-        } else {
-            CachePolicy::FromEnv
-        },
-        progress: Some(Arc::new(move |k, _| {
-            s2.store(k, Ordering::Relaxed);
-        })),
+        backend: BackendChoice::Cpu(nef::SimOptions {
+            threads: args.threads,
+            build: nef::BuildOptions {
+                cache: if args.no_cache {
+                    CachePolicy::Disabled
+                } else {
+                    CachePolicy::FromEnv
+                },
+                progress: Some(Arc::new(move |k, _| {
+                    s2.store(k, Ordering::Relaxed);
+                })),
+            },
+        }),
         ..Default::default()
     };
     let dt = 0.001;

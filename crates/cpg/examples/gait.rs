@@ -13,9 +13,10 @@
 use clap::{Parser, ValueEnum};
 use cpg::metrics::{gait_report, time_to_lock};
 use cpg::{
-    run, Cpg, CpgInputs, CpgParams, Drives, InitialState, MathsCpg, Preset, SpikingCpg,
-    SpikingOptions,
+    run, BackendChoice, Cpg, CpgInputs, CpgParams, Drives, InitialState, MathsCpg, Preset,
+    SpikingCpg, SpikingOptions,
 };
+use nef::CachePolicy;
 use std::process::ExitCode;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -146,19 +147,23 @@ fn real_main(args: &Args) -> Result<(), String> {
                 return Err("--threads 0: expected an integer >= 1".into());
             }
             let backend = match args.backend {
-                BackendKind::Cpu => None,
-                BackendKind::Loihi => Some(neuromorphic::loihi_backend(Default::default())),
-                BackendKind::Spinnaker => Some(neuromorphic::spinnaker_backend(Default::default())),
+                BackendKind::Cpu => BackendChoice::cpu(args.threads, CachePolicy::FromEnv),
+                BackendKind::Loihi => {
+                    BackendChoice::Custom(neuromorphic::loihi_backend(Default::default()))
+                }
+                BackendKind::Spinnaker => {
+                    BackendChoice::Custom(neuromorphic::spinnaker_backend(Default::default()))
+                }
             };
             let opts = SpikingOptions {
-                neurons_per_ensemble: Some(args.neurons),
                 seed: args.seed,
-                threads: args.threads,
                 backend,
                 ..Default::default()
             };
+            let mut params = params.clone();
+            params.network.neurons_per_ensemble = args.neurons;
             Box::new(
-                SpikingCpg::new(params.clone(), inputs.clone(), args.dt, opts)
+                SpikingCpg::new(params, inputs.clone(), args.dt, opts)
                     .map_err(|e| e.to_string())?,
             )
         }

@@ -54,7 +54,7 @@
 //! t < 0.1 s) is an input of the same kind, through `perturbation_in`.
 
 use crate::model::CpgError;
-use crate::params::{CpgParams, Dynamics};
+use crate::params::{CouplingPair, CpgParams, Dynamics};
 use nef::{
     Connection, Ensemble, EnsembleId, Network, NeuronModel, Node, NodeId, Probe, ProbeId, Synapse,
     Transform,
@@ -81,13 +81,11 @@ pub enum DrivePopulation {
     Spiking,
 }
 
-/// How to build the network.
+/// How to build the network (the ensemble size is `params.network.neurons_per_ensemble`).
 #[derive(Debug, Clone)]
 pub struct NetworkOptions {
     /// Neuron model of the oscillator and coupling ensembles (LIF default; `Direct` = exact maths).
     pub neuron: NeuronModel,
-    /// Neurons per oscillator and coupling ensemble (ignored in Direct mode).
-    pub neurons_per_ensemble: usize,
     /// Drive populations.
     pub drive_population: DrivePopulation,
 }
@@ -96,7 +94,6 @@ impl Default for NetworkOptions {
     fn default() -> Self {
         NetworkOptions {
             neuron: NeuronModel::lif(),
-            neurons_per_ensemble: 2000,
             drive_population: DrivePopulation::Direct,
         }
     }
@@ -174,160 +171,165 @@ pub fn probe_synapse_s(params: &CpgParams) -> f64 {
         .unwrap_or(params.network.synapse_tau_s)
 }
 
-/// Build the network of SPEC §1 for `params` (see the module doc).
+/// Build the network of SPEC §1 for `params` (see the module doc), with
+/// `params.network.neurons_per_ensemble` neurons per oscillator and coupling ensemble (and per
+/// spiking drive population). Objects are added in a fixed order (inputs, drive populations,
+/// oscillators with their connections, couplings, probes): the per-object seeds of the build
+/// follow it.
 pub fn build_network(params: &CpgParams, opts: &NetworkOptions) -> Result<CpgNetwork, CpgError> {
     params.validate()?;
-    let direct = matches!(opts.neuron, NeuronModel::Direct);
-    if !direct && opts.neurons_per_ensemble == 0 {
-        return Err(CpgError::Param(crate::params::ParamError::OutOfRange {
-            field: "network.neurons_per_ensemble",
-            value: 0.0,
-            allowed: "an integer >= 1",
-        }));
+    let mut b = NetBuilder::new(params, opts);
+    let inputs = b.inputs();
+    let (drive_populations, side_source) = b.drive_populations(inputs.drive);
+    let oscillators: Vec<EnsembleId> = (0..b.n)
+        .map(|i| b.oscillator(i, &side_source[i % 2], &inputs))
+        .collect();
+    let couplings = params
+        .coupling_pairs()
+        .iter()
+        .map(|p| b.coupling(p, &oscillators))
+        .collect();
+    let state_probes = b.state_probes(&oscillators);
+    Ok(CpgNetwork {
+        network: b.net,
+        oscillators,
+        couplings,
+        drive_populations,
+        drive_input: inputs.drive,
+        perturbation_input: inputs.perturbation,
+        init_input: inputs.init,
+        state_probes,
+        scales: b.scales,
+        probe_synapse_s: b.probe_tau,
+    })
+}
+
+/// The External input nodes of the network.
+struct InputNodes {
+    drive: NodeId,
+    perturbation: NodeId,
+    init: NodeId,
+}
+
+/// The network under construction and the values every phase of [`build_network`] shares.
+struct NetBuilder<'a> {
+    params: &'a CpgParams,
+    opts: &'a NetworkOptions,
+    net: Network,
+    /// Oscillators.
+    n: usize,
+    direct: bool,
+    scales: StateScales,
+    tau_rec: f64,
+    syn: Synapse,
+    probe_tau: f64,
+}
+
+impl<'a> NetBuilder<'a> {
+    fn new(params: &'a CpgParams, opts: &'a NetworkOptions) -> Self {
+        NetBuilder {
+            params,
+            opts,
+            net: Network::new(),
+            n: params.n_oscillators(),
+            direct: matches!(opts.neuron, NeuronModel::Direct),
+            scales: state_scales(params),
+            tau_rec: recurrent_tau_s(params),
+            syn: Synapse::Lowpass(params.network.synapse_tau_s),
+            probe_tau: probe_synapse_s(params),
+        }
     }
-    let n = params.n_oscillators();
-    let scales = state_scales(params);
-    let tau_rec = recurrent_tau_s(params);
-    let syn = Synapse::Lowpass(params.network.synapse_tau_s);
-    let probe_tau = probe_synapse_s(params);
-    let npe = opts.neurons_per_ensemble;
-    let mk = |dims: usize, radius: f64, label: String| {
-        let e = Ensemble::new(npe.max(1), dims).radius(radius).label(label);
-        if direct {
+
+    /// Neurons per oscillator / coupling ensemble and spiking drive population.
+    fn npe(&self) -> usize {
+        self.params.network.neurons_per_ensemble.max(1)
+    }
+
+    /// A 4-D oscillator or coupling ensemble of the chosen neuron model.
+    fn ensemble(&self, dims: usize, radius: f64, label: String) -> Ensemble {
+        let e = Ensemble::new(self.npe(), dims).radius(radius).label(label);
+        if self.direct {
             e.neuron_type(NeuronModel::Direct)
         } else {
-            e.neuron_type(opts.neuron.clone())
+            e.neuron_type(self.opts.neuron.clone())
         }
-    };
-    let mut net = Network::new();
+    }
 
-    // inputs
-    let drive_input = net.add_node(Node::external(2).label("drive_in"));
-    let perturbation_input = net.add_node(Node::external(4 * n).label("perturbation_in"));
-    let init_input = net.add_node(Node::external(2 * n).label("init_in"));
-
-    // drive populations: endpoint per side
-    let dmax = params.drive.d_low.abs().max(params.drive.d_high.abs());
-    let mut drive_populations = Vec::new();
-    let side_source: Vec<nef::Endpoint> = match (params.dynamics, opts.drive_population) {
-        (Dynamics::Published, DrivePopulation::Direct) => {
-            let d = net.add_ensemble(Ensemble::direct(2).label("drive"));
-            net.connect(drive_input, d, Connection::new().synapse(syn));
-            drive_populations.push(d);
-            vec![d.slice(0..1), d.slice(1..2)]
+    /// The External nodes `drive_in`, `perturbation_in`, `init_in`.
+    fn inputs(&mut self) -> InputNodes {
+        let n = self.n;
+        InputNodes {
+            drive: self.net.add_node(Node::external(2).label("drive_in")),
+            perturbation: self
+                .net
+                .add_node(Node::external(4 * n).label("perturbation_in")),
+            init: self.net.add_node(Node::external(2 * n).label("init_in")),
         }
-        (_, pop) => (0..2)
-            .map(|s| {
-                let label = if s == 0 { "drive_left" } else { "drive_right" };
-                let e = match pop {
-                    DrivePopulation::Direct => Ensemble::direct(1).label(label),
-                    DrivePopulation::Spiking => {
-                        let model = if direct {
-                            NeuronModel::lif()
-                        } else {
-                            opts.neuron.clone()
-                        };
-                        Ensemble::new(npe.max(1), 1)
-                            .radius(1.25 * dmax)
-                            .label(label)
-                            .neuron_type(model)
-                    }
+    }
+
+    /// The drive populations fed by `drive_in`, and the endpoint of each side (left, right).
+    fn drive_populations(&mut self, drive_input: NodeId) -> (Vec<EnsembleId>, Vec<nef::Endpoint>) {
+        let syn = self.syn;
+        let mut drive_populations = Vec::new();
+        let side_source: Vec<nef::Endpoint> =
+            match (self.params.dynamics, self.opts.drive_population) {
+                (Dynamics::Published, DrivePopulation::Direct) => {
+                    let d = self.net.add_ensemble(Ensemble::direct(2).label("drive"));
+                    self.net
+                        .connect(drive_input, d, Connection::new().synapse(syn));
+                    drive_populations.push(d);
+                    vec![d.slice(0..1), d.slice(1..2)]
+                }
+                (_, pop) => (0..2)
+                    .map(|s| {
+                        let label = if s == 0 { "drive_left" } else { "drive_right" };
+                        let e = self.net.add_ensemble(self.side_population(pop, label));
+                        self.net.connect(
+                            drive_input.slice(s..s + 1),
+                            e,
+                            Connection::new().synapse(syn),
+                        );
+                        drive_populations.push(e);
+                        nef::Endpoint::from(e)
+                    })
+                    .collect(),
+            };
+        (drive_populations, side_source)
+    }
+
+    /// The 1-D drive population of one side.
+    fn side_population(&self, pop: DrivePopulation, label: &str) -> Ensemble {
+        match pop {
+            DrivePopulation::Direct => Ensemble::direct(1).label(label),
+            DrivePopulation::Spiking => {
+                let model = if self.direct {
+                    NeuronModel::lif()
+                } else {
+                    self.opts.neuron.clone()
                 };
-                let e = net.add_ensemble(e);
-                net.connect(
-                    drive_input.slice(s..s + 1),
-                    e,
-                    Connection::new().synapse(syn),
-                );
-                drive_populations.push(e);
-                nef::Endpoint::from(e)
-            })
-            .collect(),
-    };
-
-    // oscillators
-    let mut oscillators = Vec::with_capacity(n);
-    for i in 0..n {
-        let e = net.add_ensemble(mk(4, params.network.oscillator_radius, format!("osc{i}")));
-        oscillators.push(e);
-        let side = &side_source[i % 2];
-        let dm = params.drive;
-        match params.dynamics {
-            Dynamics::Published => {
-                let pc = params.published;
-                let gamma = params.convergence;
-                net.connect(
-                    side.clone(),
-                    e.slice(2..3),
-                    Connection::new()
-                        .function(1, move |d| vec![dm.nu_hz(d[0]) / pc.omega_gain])
-                        .synapse(syn)
-                        .label(format!("drive_nu{i}")),
-                );
-                net.connect(
-                    side.clone(),
-                    e.slice(3..4),
-                    Connection::new()
-                        .function(1, move |d| vec![dm.amplitude(d[0])])
-                        .synapse(syn)
-                        .label(format!("drive_r{i}")),
-                );
-                net.connect(
-                    e,
-                    e.slice(0..2),
-                    Connection::new()
-                        .function(2, move |v| {
-                            let x = if v[0] == 0.0 {
-                                pc.zero_x_substitute
-                            } else {
-                                v[0]
-                            };
-                            let y = v[1];
-                            let mu = pc.mu_gain * v[3];
-                            let w = pc.omega_gain * v[2];
-                            let g = gamma * (mu - (x * x + y * y));
-                            vec![g * x - w * y, g * y + w * x]
-                        })
-                        .synapse(Synapse::Lowpass(tau_rec))
-                        .label(format!("recurrent{i}")),
-                );
-            }
-            Dynamics::Paper => {
-                let a = params.convergence;
-                let s = scales;
-                net.connect(
-                    side.clone(),
-                    e.slice(2..3),
-                    Connection::new()
-                        .function(1, move |d| vec![TAU * dm.nu_hz(d[0]) / s.omega])
-                        .synapse(syn)
-                        .label(format!("drive_omega{i}")),
-                );
-                net.connect(
-                    side.clone(),
-                    e.slice(3..4),
-                    Connection::new()
-                        .function(1, move |d| vec![dm.amplitude(d[0]) / s.amplitude])
-                        .synapse(syn)
-                        .label(format!("drive_r{i}")),
-                );
-                net.connect(
-                    e,
-                    e.slice(0..2),
-                    Connection::new()
-                        .function(2, move |v| {
-                            let (x, y) = (v[0], v[1]);
-                            let w = s.omega * v[2];
-                            let r_t = s.amplitude * v[3];
-                            let g = a * (r_t * r_t - (x * x + y * y));
-                            vec![tau_rec * (g * x - w * y) + x, tau_rec * (g * y + w * x) + y]
-                        })
-                        .synapse(Synapse::Lowpass(tau_rec))
-                        .label(format!("recurrent{i}")),
-                );
+                let d = &self.params.drive;
+                let dmax = d.d_low.abs().max(d.d_high.abs());
+                Ensemble::new(self.npe(), 1)
+                    .radius(1.25 * dmax)
+                    .label(label)
+                    .neuron_type(model)
             }
         }
-        let pert_t = match params.dynamics {
+    }
+
+    /// Oscillator `i`: its ensemble, the drive maps from its side, the recurrence, and the
+    /// perturbation and start-up inputs.
+    fn oscillator(&mut self, i: usize, side: &nef::Endpoint, inputs: &InputNodes) -> EnsembleId {
+        let radius = self.params.network.oscillator_radius;
+        let e = self
+            .net
+            .add_ensemble(self.ensemble(4, radius, format!("osc{i}")));
+        match self.params.dynamics {
+            Dynamics::Published => self.published_dynamics(i, e, side),
+            Dynamics::Paper => self.paper_dynamics(i, e, side),
+        }
+        let (tau_rec, scales) = (self.tau_rec, self.scales);
+        let pert_t = match self.params.dynamics {
             Dynamics::Published => Transform::Scalar(1.0),
             Dynamics::Paper => Transform::dense(vec![
                 vec![tau_rec, 0.0, 0.0, 0.0],
@@ -336,49 +338,131 @@ pub fn build_network(params: &CpgParams, opts: &NetworkOptions) -> Result<CpgNet
                 vec![0.0, 0.0, 0.0, 1.0 / scales.amplitude],
             ]),
         };
-        net.connect(
-            perturbation_input.slice(4 * i..4 * i + 4),
+        self.net.connect(
+            inputs.perturbation.slice(4 * i..4 * i + 4),
             e,
             Connection::new()
                 .transform(pert_t)
-                .synapse(syn)
+                .synapse(self.syn)
                 .label(format!("perturbation{i}")),
         );
-        net.connect(
-            init_input.slice(2 * i..2 * i + 2),
+        self.net.connect(
+            inputs.init.slice(2 * i..2 * i + 2),
             e.slice(0..2),
             Connection::new()
                 .scale(tau_rec)
                 .synapse(Synapse::Lowpass(tau_rec))
                 .label(format!("init{i}")),
         );
+        e
     }
 
-    // coupling ensembles
-    let floor = match params.dynamics {
-        Dynamics::Paper => PAPER_R_FLOOR,
-        Dynamics::Published => params.published.r_floor,
-    };
-    let mut couplings = Vec::new();
-    for p in params.coupling_pairs() {
-        let c = net.add_ensemble(mk(
+    /// `published`: drive → ν(d)/omega_gain and R(d), recurrence decoding f itself.
+    fn published_dynamics(&mut self, i: usize, e: EnsembleId, side: &nef::Endpoint) {
+        let (dm, pc, gamma) = (
+            self.params.drive,
+            self.params.published,
+            self.params.convergence,
+        );
+        let (syn, tau_rec) = (self.syn, self.tau_rec);
+        self.net.connect(
+            side.clone(),
+            e.slice(2..3),
+            Connection::new()
+                .function(1, move |d| vec![dm.nu_hz(d[0]) / pc.omega_gain])
+                .synapse(syn)
+                .label(format!("drive_nu{i}")),
+        );
+        self.net.connect(
+            side.clone(),
+            e.slice(3..4),
+            Connection::new()
+                .function(1, move |d| vec![dm.amplitude(d[0])])
+                .synapse(syn)
+                .label(format!("drive_r{i}")),
+        );
+        self.net.connect(
+            e,
+            e.slice(0..2),
+            Connection::new()
+                .function(2, move |v| {
+                    let x = if v[0] == 0.0 {
+                        pc.zero_x_substitute
+                    } else {
+                        v[0]
+                    };
+                    let y = v[1];
+                    let mu = pc.mu_gain * v[3];
+                    let w = pc.omega_gain * v[2];
+                    let g = gamma * (mu - (x * x + y * y));
+                    vec![g * x - w * y, g * y + w * x]
+                })
+                .synapse(Synapse::Lowpass(tau_rec))
+                .label(format!("recurrent{i}")),
+        );
+    }
+
+    /// `paper`: drive → ω(d)/s_ω and R(d)/s_R, recurrence decoding τ·f(v) + [x, y].
+    fn paper_dynamics(&mut self, i: usize, e: EnsembleId, side: &nef::Endpoint) {
+        let (dm, a, s) = (self.params.drive, self.params.convergence, self.scales);
+        let (syn, tau_rec) = (self.syn, self.tau_rec);
+        self.net.connect(
+            side.clone(),
+            e.slice(2..3),
+            Connection::new()
+                .function(1, move |d| vec![TAU * dm.nu_hz(d[0]) / s.omega])
+                .synapse(syn)
+                .label(format!("drive_omega{i}")),
+        );
+        self.net.connect(
+            side.clone(),
+            e.slice(3..4),
+            Connection::new()
+                .function(1, move |d| vec![dm.amplitude(d[0]) / s.amplitude])
+                .synapse(syn)
+                .label(format!("drive_r{i}")),
+        );
+        self.net.connect(
+            e,
+            e.slice(0..2),
+            Connection::new()
+                .function(2, move |v| {
+                    let (x, y) = (v[0], v[1]);
+                    let w = s.omega * v[2];
+                    let r_t = s.amplitude * v[3];
+                    let g = a * (r_t * r_t - (x * x + y * y));
+                    vec![tau_rec * (g * x - w * y) + x, tau_rec * (g * y + w * x) + y]
+                })
+                .synapse(Synapse::Lowpass(tau_rec))
+                .label(format!("recurrent{i}")),
+        );
+    }
+
+    /// The coupling ensemble of one neighbouring pair: fed both ends' (x, y), decoding the
+    /// coupling term of each end into that oscillator's dim 2.
+    fn coupling(&mut self, p: &CouplingPair, oscillators: &[EnsembleId]) -> EnsembleId {
+        let floor = match self.params.dynamics {
+            Dynamics::Paper => PAPER_R_FLOOR,
+            Dynamics::Published => self.params.published.r_floor,
+        };
+        let syn = self.syn;
+        let c = self.net.add_ensemble(self.ensemble(
             4,
-            params.network.coupling_radius,
+            self.params.network.coupling_radius,
             format!("coupling{}_{}", p.lower, p.upper),
         ));
-        couplings.push(c);
         let (lo, up) = (oscillators[p.lower], oscillators[p.upper]);
-        net.connect(
+        self.net.connect(
             lo.slice(0..2),
             c.slice(0..2),
             Connection::new().synapse(syn),
         );
-        net.connect(
+        self.net.connect(
             up.slice(0..2),
             c.slice(2..4),
             Connection::new().synapse(syn),
         );
-        let w = p.weight / scales.omega;
+        let w = p.weight / self.scales.omega;
         let (cl, sl) = (
             p.phase_lower_from_upper_rad.cos(),
             p.phase_lower_from_upper_rad.sin(),
@@ -387,7 +471,7 @@ pub fn build_network(params: &CpgParams, opts: &NetworkOptions) -> Result<CpgNet
             p.phase_upper_from_lower_rad.cos(),
             p.phase_upper_from_lower_rad.sin(),
         );
-        net.connect(
+        self.net.connect(
             c,
             lo.slice(2..3),
             Connection::new()
@@ -397,7 +481,7 @@ pub fn build_network(params: &CpgParams, opts: &NetworkOptions) -> Result<CpgNet
                 .synapse(syn)
                 .label(format!("coupling{}_{}_to{}", p.lower, p.upper, p.lower)),
         );
-        net.connect(
+        self.net.connect(
             c,
             up.slice(2..3),
             Connection::new()
@@ -407,30 +491,23 @@ pub fn build_network(params: &CpgParams, opts: &NetworkOptions) -> Result<CpgNet
                 .synapse(syn)
                 .label(format!("coupling{}_{}_to{}", p.lower, p.upper, p.upper)),
         );
+        c
     }
 
-    let state_probes = oscillators
-        .iter()
-        .map(|&e| {
-            net.probe(
-                Probe::decoded(e)
-                    .synapse(Synapse::Lowpass(probe_tau))
-                    .latest_only(),
-            )
-        })
-        .collect();
-    Ok(CpgNetwork {
-        network: net,
-        oscillators,
-        couplings,
-        drive_populations,
-        drive_input,
-        perturbation_input,
-        init_input,
-        state_probes,
-        scales,
-        probe_synapse_s: probe_tau,
-    })
+    /// One decoded, latest-only 4-D probe per oscillator.
+    fn state_probes(&mut self, oscillators: &[EnsembleId]) -> Vec<ProbeId> {
+        let tau = self.probe_tau;
+        oscillators
+            .iter()
+            .map(|&e| {
+                self.net.probe(
+                    Probe::decoded(e)
+                        .synapse(Synapse::Lowpass(tau))
+                        .latest_only(),
+                )
+            })
+            .collect()
+    }
 }
 
 #[cfg(test)]
@@ -439,15 +516,9 @@ mod tests {
 
     #[test]
     fn topology_counts_for_both_presets() {
-        for p in [CpgParams::paper(), CpgParams::published()] {
-            let net = build_network(
-                &p,
-                &NetworkOptions {
-                    neurons_per_ensemble: 50,
-                    ..Default::default()
-                },
-            )
-            .unwrap();
+        for mut p in [CpgParams::paper(), CpgParams::published()] {
+            p.network.neurons_per_ensemble = 50;
+            let net = build_network(&p, &NetworkOptions::default()).unwrap();
             assert_eq!(net.oscillators.len(), 16);
             assert_eq!(net.couplings.len(), 22);
             assert_eq!(net.state_probes.len(), 16);

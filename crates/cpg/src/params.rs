@@ -159,11 +159,20 @@ pub struct Kick {
     pub until_s: f64,
 }
 
+/// Largest `network.neurons_per_ensemble` [`CpgParams::validate`] accepts (38 ensembles of
+/// this size are 3.8 million neurons).
+pub const MAX_NEURONS_PER_ENSEMBLE: usize = 100_000;
+
+/// The allowed range of `network.neurons_per_ensemble`, in words (errors quote it).
+pub const NEURONS_PER_ENSEMBLE_ALLOWED: &str = "an integer in [1, 100000]";
+
 /// Settings the spiking NEF network needs (unused by the ODE; validated here so every preset is whole).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkParams {
-    /// Neurons per oscillator, coupling and drive ensemble (paper: 100, 280, 500, 1000, 2000).
+    /// Neurons per oscillator and coupling ensemble, and per spiking drive population (paper:
+    /// 100, 280, 500, 1000, 2000; ignored in Direct mode): the one place this count is held, in
+    /// [1, [`MAX_NEURONS_PER_ENSEMBLE`]].
     pub neurons_per_ensemble: usize,
     /// Recurrent synapse of each oscillator ensemble (s): paper figure 0.1 s, published 0.3 s.
     pub recurrent_tau_s: f64,
@@ -453,11 +462,11 @@ impl CpgParams {
         positive("published.r_floor", p.r_floor)?;
         finite("published.zero_x_substitute", p.zero_x_substitute)?;
         let n = &self.network;
-        if n.neurons_per_ensemble == 0 {
+        if !(1..=MAX_NEURONS_PER_ENSEMBLE).contains(&n.neurons_per_ensemble) {
             return Err(ParamError::OutOfRange {
                 field: "network.neurons_per_ensemble",
-                value: 0.0,
-                allowed: "an integer >= 1",
+                value: n.neurons_per_ensemble as f64,
+                allowed: NEURONS_PER_ENSEMBLE_ALLOWED,
             });
         }
         positive("network.recurrent_tau_s", n.recurrent_tau_s)?;
@@ -625,6 +634,32 @@ mod tests {
     fn presets_validate() {
         CpgParams::paper().validate().unwrap();
         CpgParams::published().validate().unwrap();
+    }
+
+    #[test]
+    fn neurons_per_ensemble_is_checked_against_its_documented_range() {
+        assert_eq!(
+            NEURONS_PER_ENSEMBLE_ALLOWED,
+            format!("an integer in [1, {MAX_NEURONS_PER_ENSEMBLE}]")
+        );
+        let mut p = CpgParams::paper();
+        for (n, ok) in [
+            (0, false),
+            (1, true),
+            (MAX_NEURONS_PER_ENSEMBLE, true),
+            (MAX_NEURONS_PER_ENSEMBLE + 1, false),
+        ] {
+            p.network.neurons_per_ensemble = n;
+            match p.validate() {
+                Ok(()) => assert!(ok, "{n}"),
+                Err(ParamError::OutOfRange { field, value, .. }) => {
+                    assert!(!ok, "{n}");
+                    assert_eq!(field, "network.neurons_per_ensemble");
+                    assert_eq!(value, n as f64);
+                }
+                Err(e) => panic!("{e}"),
+            }
+        }
     }
 
     #[test]

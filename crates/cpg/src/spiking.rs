@@ -18,25 +18,49 @@ use crate::params::{CpgParams, OutputMode};
 use nef::{Backend, BackendFactory, BuildStats, CachePolicy, NeuronModel, SimCounters};
 use std::time::Instant;
 
-/// Options of a [`SpikingCpg`].
+/// Which simulator runs the network of a [`SpikingCpg`].
+#[derive(Clone)]
+pub enum BackendChoice {
+    /// `nef`'s CPU simulator with these options (worker threads, decoder cache, build
+    /// progress); its build statistics are kept ([`SpikingCpg::build_stats`]).
+    Cpu(nef::SimOptions),
+    /// Any other backend (e.g. a chip model), built by this factory from (network, dt, seed);
+    /// threads, cache and progress are the factory's own options.
+    Custom(BackendFactory),
+}
+
+impl Default for BackendChoice {
+    /// The CPU simulator on all cores, decoder cache from the environment, no progress.
+    fn default() -> Self {
+        BackendChoice::Cpu(nef::SimOptions::default())
+    }
+}
+
+impl BackendChoice {
+    /// The CPU simulator with `threads` worker threads (`None` = all cores) and this decoder
+    /// cache, without progress reports.
+    pub fn cpu(threads: Option<usize>, cache: CachePolicy) -> Self {
+        BackendChoice::Cpu(nef::SimOptions {
+            threads,
+            build: nef::BuildOptions {
+                cache,
+                progress: None,
+            },
+        })
+    }
+}
+
+/// Options of a [`SpikingCpg`]. The neurons per ensemble are `params.network.neurons_per_ensemble`.
 #[derive(Clone)]
 pub struct SpikingOptions {
-    /// Neurons per oscillator/coupling ensemble; `None` = `params.network.neurons_per_ensemble`.
-    pub neurons_per_ensemble: Option<usize>,
     /// Neuron model (default LIF; `NeuronModel::Direct` = the Direct-mode model).
     pub neuron: NeuronModel,
     /// Master seed of the network build (encoders, rates, eval points, initial voltages).
     pub seed: u64,
-    /// Backend factory; `None` = `nef::cpu_backend` with `threads`, `cache` and `progress`.
-    pub backend: Option<BackendFactory>,
-    /// Worker threads of the default CPU backend (`None` = all cores).
-    pub threads: Option<usize>,
-    /// Decoder cache of the default CPU backend.
-    pub cache: CachePolicy,
+    /// The simulator (default: the CPU one, all cores, decoder cache from the environment).
+    pub backend: BackendChoice,
     /// Oscillator indices whose spikes are recorded every step.
     pub spike_oscillators: Vec<usize>,
-    /// Build progress callback (ensembles solved, ensembles to solve) of the default CPU backend.
-    pub progress: Option<nef::builder::ProgressFn>,
     /// Drive populations (Direct by default).
     pub drive_population: DrivePopulation,
 }
@@ -44,14 +68,10 @@ pub struct SpikingOptions {
 impl Default for SpikingOptions {
     fn default() -> Self {
         SpikingOptions {
-            neurons_per_ensemble: None,
             neuron: NeuronModel::lif(),
             seed: 0,
-            backend: None,
-            threads: None,
-            cache: CachePolicy::FromEnv,
+            backend: BackendChoice::default(),
             spike_oscillators: Vec::new(),
-            progress: None,
             drive_population: DrivePopulation::Direct,
         }
     }
@@ -111,24 +131,14 @@ impl SpikingCpg {
         }
         let nopts = NetworkOptions {
             neuron: opts.neuron.clone(),
-            neurons_per_ensemble: opts
-                .neurons_per_ensemble
-                .unwrap_or(params.network.neurons_per_ensemble),
             drive_population: opts.drive_population,
         };
         let net = build_network(&params, &nopts)?;
         let t0 = Instant::now();
         let (backend, build_stats): (Box<dyn Backend>, Option<BuildStats>) = match &opts.backend {
-            Some(f) => (f(&net.network, dt_s, opts.seed)?, None),
-            None => {
-                let so = nef::SimOptions {
-                    threads: opts.threads,
-                    build: nef::BuildOptions {
-                        cache: opts.cache.clone(),
-                        progress: opts.progress.clone(),
-                    },
-                };
-                let sim = nef::Simulator::with_options(&net.network, dt_s, opts.seed, so)?;
+            BackendChoice::Custom(f) => (f(&net.network, dt_s, opts.seed)?, None),
+            BackendChoice::Cpu(so) => {
+                let sim = nef::Simulator::with_options(&net.network, dt_s, opts.seed, so.clone())?;
                 let stats = sim.model().stats.clone();
                 (Box::new(sim), Some(stats))
             }
@@ -176,8 +186,7 @@ impl SpikingCpg {
             dt_s,
             SpikingOptions {
                 neuron: NeuronModel::Direct,
-                threads: Some(1),
-                cache: CachePolicy::Disabled,
+                backend: BackendChoice::cpu(Some(1), CachePolicy::Disabled),
                 ..Default::default()
             },
         )

@@ -6,8 +6,8 @@
 
 use cpg::metrics::{gait_report, lock_error_for, signal_quality, state_disturbance, GaitReport};
 use cpg::{
-    run, CpgInputs, CpgParams, DriveSchedule, DriveStep, Drives, InitialState, MathsCpg,
-    Perturbation, SpikingCpg, SpikingOptions, Trace,
+    run, BackendChoice, CpgInputs, CpgParams, DriveSchedule, DriveStep, Drives, InitialState,
+    MathsCpg, Perturbation, SpikingCpg, SpikingOptions, Trace,
 };
 use nef::CachePolicy;
 use std::f64::consts::PI;
@@ -28,14 +28,20 @@ fn cache() -> CachePolicy {
     CachePolicy::Dir(std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("cpg-decoders"))
 }
 
+/// `p` with `n` neurons per ensemble.
+fn sized(p: &CpgParams, n: usize) -> CpgParams {
+    let mut p = p.clone();
+    p.network.neurons_per_ensemble = n;
+    p
+}
+
 fn spiking(p: &CpgParams, inputs: &CpgInputs, seconds: f64, n: usize, seed: u64) -> Trace {
     let opts = SpikingOptions {
-        neurons_per_ensemble: Some(n),
         seed,
-        cache: cache(),
+        backend: BackendChoice::cpu(None, cache()),
         ..Default::default()
     };
-    let mut m = SpikingCpg::new(p.clone(), inputs.clone(), DT, opts).unwrap();
+    let mut m = SpikingCpg::new(sized(p, n), inputs.clone(), DT, opts).unwrap();
     assert_eq!(m.neurons_total(), 38 * n);
     run(&mut m, inputs, seconds).unwrap()
 }
@@ -133,28 +139,19 @@ fn bad_options_are_errors() {
     let p = CpgParams::paper();
     let inputs = CpgInputs::constant(Drives::both(3.0), InitialState::Zero);
     let e = SpikingCpg::new(
-        p.clone(),
+        sized(&p, 20),
         inputs.clone(),
         DT,
         SpikingOptions {
-            neurons_per_ensemble: Some(20),
             spike_oscillators: vec![16],
-            cache: CachePolicy::Disabled,
+            backend: BackendChoice::cpu(None, CachePolicy::Disabled),
             ..Default::default()
         },
     )
     .unwrap_err();
     assert!(e.to_string().contains("spike_oscillators"), "{e}");
-    let e = SpikingCpg::new(
-        p.clone(),
-        inputs.clone(),
-        DT,
-        SpikingOptions {
-            neurons_per_ensemble: Some(0),
-            ..Default::default()
-        },
-    )
-    .unwrap_err();
+    let e =
+        SpikingCpg::new(sized(&p, 0), inputs.clone(), DT, SpikingOptions::default()).unwrap_err();
     assert!(e.to_string().contains("neurons_per_ensemble"), "{e}");
     let e = SpikingCpg::direct(p.clone(), inputs.clone(), 0.0).unwrap_err();
     assert!(e.to_string().contains("dt"), "{e}");
@@ -170,11 +167,11 @@ fn bad_options_are_errors() {
 fn spiking_drive_populations_decode_the_drive_maps() {
     let p = CpgParams::paper();
     let inputs = CpgInputs::constant(Drives::both(3.0), InitialState::Zero);
+    let p = sized(&p, 400);
     let opts = SpikingOptions {
-        neurons_per_ensemble: Some(400),
         drive_population: cpg::DrivePopulation::Spiking,
         neuron: nef::NeuronModel::lif(),
-        cache: CachePolicy::Disabled,
+        backend: BackendChoice::cpu(None, CachePolicy::Disabled),
         ..Default::default()
     };
     let m = SpikingCpg::new(p.clone(), inputs.clone(), DT, opts).unwrap();
@@ -185,7 +182,6 @@ fn spiking_drive_populations_decode_the_drive_maps() {
         &p,
         &cpg::NetworkOptions {
             neuron: nef::NeuronModel::Direct,
-            neurons_per_ensemble: 400,
             drive_population: cpg::DrivePopulation::Spiking,
         },
     )
@@ -231,14 +227,12 @@ fn spikes_recorded_and_deterministic_across_threads() {
     );
     let go = |threads: usize| {
         let opts = SpikingOptions {
-            neurons_per_ensemble: Some(60),
             seed: 9,
-            threads: Some(threads),
-            cache: CachePolicy::Disabled,
+            backend: BackendChoice::cpu(Some(threads), CachePolicy::Disabled),
             spike_oscillators: vec![0, 5],
             ..Default::default()
         };
-        let mut m = SpikingCpg::new(p.clone(), inputs.clone(), DT, opts).unwrap();
+        let mut m = SpikingCpg::new(sized(&p, 60), inputs.clone(), DT, opts).unwrap();
         let tr = run(&mut m, &inputs, 0.3).unwrap();
         let spikes = m.take_spikes();
         assert_eq!(spikes.len(), 300);

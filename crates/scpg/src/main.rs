@@ -187,19 +187,19 @@ fn map_cmd(
         .map_err(|e| anyhow::anyhow!("--backend {backend:?}: {e}"))?;
     let name = scenario.unwrap_or_else(|| builtin::DEFAULT.to_string());
     let (scn, file) = load(&name, &set)?;
-    let params = scn.cpg_params(&file)?;
-    let n = neurons.unwrap_or(scn.cpg.neurons_per_ensemble);
-    if n == 0 || n > 100_000 {
-        anyhow::bail!("--neurons {n} is out of range (allowed: 1..=100000)");
+    let mut params = scn.cpg_params(&file)?;
+    if let Some(n) = neurons {
+        params.network.neurons_per_ensemble = n;
+        // cpg_params validated everything else: only the count can be out of range here.
+        params.validate().map_err(|_| {
+            anyhow::anyhow!(
+                "--neurons {n} is out of range (allowed: 1..={})",
+                cpg::params::MAX_NEURONS_PER_ENSEMBLE
+            )
+        })?;
     }
-    let net = cpg::build_network(
-        &params,
-        &cpg::NetworkOptions {
-            neurons_per_ensemble: n,
-            ..Default::default()
-        },
-    )
-    .map_err(|e| anyhow::anyhow!("building the CPG network of {file}: {e}"))?;
+    let net = cpg::build_network(&params, &cpg::NetworkOptions::default())
+        .map_err(|e| anyhow::anyhow!("building the CPG network of {file}: {e}"))?;
     let opts = neuromorphic::MapOptions {
         dt: scn.dt_s,
         block_shape,

@@ -500,7 +500,9 @@ impl Scenario {
         Self::from_toml_str(&text, &file, overrides)
     }
 
-    /// The CPG parameters: the preset, then `cpg.params` overrides, then `cpg.neurons_per_ensemble`.
+    /// The CPG parameters: the preset, then `cpg.params` overrides, then `cpg.neurons_per_ensemble`
+    /// (into `network.neurons_per_ensemble`, the one place the count is held), checked by
+    /// `CpgParams::validate` (errors name `cpg.params.<field>`, or `cpg.neurons_per_ensemble`).
     pub fn cpg_params(&self, file: &str) -> Result<CpgParams, ScenarioError> {
         let base = CpgParams::from_preset(self.cpg.preset);
         let mut table = toml::Table::try_from(&base).map_err(|e| ScenarioError::Schema {
@@ -529,10 +531,19 @@ impl Scenario {
                     message: e.to_string(),
                 };
             };
+            // The count comes from the scenario key, which overrides the params table.
+            let (key, value) = if *field == "network.neurons_per_ensemble" {
+                (
+                    "cpg.neurons_per_ensemble".to_string(),
+                    self.cpg.neurons_per_ensemble.to_string(),
+                )
+            } else {
+                (format!("cpg.params.{field}"), value.to_string())
+            };
             ScenarioError::OutOfRange {
                 file: file.to_string(),
-                key: format!("cpg.params.{field}"),
-                value: value.to_string(),
+                key,
+                value,
                 allowed: allowed.to_string(),
             }
         })?;
@@ -608,12 +619,8 @@ impl Scenario {
                 "a number in [10·dt_s, 3600] s",
             )
         })?;
-        count(
-            "cpg.neurons_per_ensemble",
-            self.cpg.neurons_per_ensemble,
-            1,
-            100_000,
-        )?;
+        // [cpg]: cpg.neurons_per_ensemble and cpg.params, both checked by CpgParams::validate.
+        let params = self.cpg_params(file)?;
         range("cpg.initial_radius", self.cpg.initial_radius, 1e-6, 10.0)?;
         range("drive.left", self.drive.left, 0.0, 10.0)?;
         range("drive.right", self.drive.right, 0.0, 10.0)?;
@@ -634,7 +641,6 @@ impl Scenario {
             range(&k("left"), c.left, 0.0, 10.0)?;
             range(&k("right"), c.right, 0.0, 10.0)?;
         }
-        let params = self.cpg_params(file)?;
         let n_osc = params.n_oscillators();
         for (i, p) in self.perturbation.iter().enumerate() {
             let k = |f: &str| format!("perturbation[{i}].{f}");
@@ -795,7 +801,12 @@ impl Scenario {
             3600.0,
         )?;
         for (i, n) in self.sweep.neurons_per_ensemble.iter().enumerate() {
-            count(&format!("sweep.neurons_per_ensemble[{i}]"), *n, 1, 100_000)?;
+            count(
+                &format!("sweep.neurons_per_ensemble[{i}]"),
+                *n,
+                1,
+                cpg::params::MAX_NEURONS_PER_ENSEMBLE,
+            )?;
         }
         Ok(())
     }

@@ -312,7 +312,7 @@ pub fn build_cpg(
     scn: &Scenario,
     params: &CpgParams,
     inputs: CpgInputs,
-    _progress: &mut dyn Progress,
+    progress: &mut dyn Progress,
 ) -> Result<BuiltCpg, SimError> {
     match scn.cpg.model {
         CpgModel::Maths => {
@@ -329,8 +329,7 @@ pub fn build_cpg(
             })
         }
         CpgModel::Spiking => {
-            let n = scn.cpg.neurons_per_ensemble;
-            let progress: Option<nef::builder::ProgressFn> = _progress.sync_callback().map(|cb| {
+            let solved: Option<nef::builder::ProgressFn> = progress.sync_callback().map(|cb| {
                 let f: nef::builder::ProgressFn =
                     std::sync::Arc::new(move |done: usize, total: usize| {
                         cb(done as u64, total as u64)
@@ -339,28 +338,31 @@ pub fn build_cpg(
             });
             let build = nef::BuildOptions {
                 cache: nef::CachePolicy::FromEnv,
-                progress: progress.clone(),
+                progress: solved,
             };
             let backend = match scn.cpg.backend {
-                BackendKind::Cpu => None,
-                BackendKind::Loihi => {
-                    Some(neuromorphic::loihi_backend(neuromorphic::LoihiOptions {
-                        build,
-                        ..Default::default()
-                    }))
-                }
-                BackendKind::Spinnaker => Some(neuromorphic::spinnaker_backend(
-                    neuromorphic::SpinnakerOptions {
+                BackendKind::Cpu => cpg::BackendChoice::Cpu(nef::SimOptions {
+                    threads: None,
+                    build,
+                }),
+                BackendKind::Loihi => cpg::BackendChoice::Custom(neuromorphic::loihi_backend(
+                    neuromorphic::LoihiOptions {
                         build,
                         ..Default::default()
                     },
                 )),
+                BackendKind::Spinnaker => cpg::BackendChoice::Custom(
+                    neuromorphic::spinnaker_backend(neuromorphic::SpinnakerOptions {
+                        build,
+                        ..Default::default()
+                    }),
+                ),
             };
+            // The ensemble size is params.network.neurons_per_ensemble (Scenario::cpg_params
+            // writes cpg.neurons_per_ensemble there).
             let opts = cpg::SpikingOptions {
-                neurons_per_ensemble: Some(n),
                 seed: scn.seed,
                 spike_oscillators: vec![scn.output.raster_oscillator],
-                progress,
                 backend,
                 ..Default::default()
             };

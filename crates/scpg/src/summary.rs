@@ -448,7 +448,7 @@ pub fn summarize(out: &RunOutcome, scn: &Scenario) -> Summary {
         simulated_s,
         model: format!("{:?}", scn.cpg.model).to_lowercase(),
         preset: format!("{:?}", scn.cpg.preset).to_lowercase(),
-        neurons_per_ensemble: scn.cpg.neurons_per_ensemble,
+        neurons_per_ensemble: rec.params.network.neurons_per_ensemble,
         neurons_total: out.neurons_total,
         backend: out.backend,
         backend_report: out.backend_report.map(BackendReportJson::from),
