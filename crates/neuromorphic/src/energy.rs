@@ -50,6 +50,28 @@ pub struct EnergyEstimate {
     pub source: String,
 }
 
+impl EnergyEstimate {
+    /// A modelled estimate of `backend` from counts `c`: [neuron, synaptic, spike] energies
+    /// (J) and where the per-event energies come from.
+    fn model(
+        backend: &str,
+        c: &RunCounters,
+        [neuron_j, synaptic_j, spike_j]: [f64; 3],
+        source: &str,
+    ) -> Self {
+        EnergyEstimate {
+            backend: backend.into(),
+            kind: "model".into(),
+            neuron_j,
+            synaptic_j,
+            spike_j,
+            total_j: neuron_j + synaptic_j + spike_j,
+            counters: c.clone(),
+            source: source.into(),
+        }
+    }
+}
+
 /// Loihi energy from event counts (Davies et al. 2018, Table 1). Compartments that spiked in a
 /// step count as active updates, the others as inactive.
 pub fn loihi_energy(c: &RunCounters) -> EnergyEstimate {
@@ -58,16 +80,9 @@ pub fn loihi_energy(c: &RunCounters) -> EnergyEstimate {
         + (c.compartment_updates - active) as f64 * LOIHI_NEURON_UPDATE_INACTIVE_J;
     let synaptic_j = c.synaptic_events as f64 * LOIHI_SYNAPTIC_OP_J;
     let spike_j = (c.spikes + c.host_to_chip_spikes) as f64 * LOIHI_SPIKE_J;
-    EnergyEstimate {
-        backend: "loihi".into(),
-        kind: "model".into(),
-        neuron_j,
-        synaptic_j,
-        spike_j,
-        total_j: neuron_j + synaptic_j + spike_j,
-        counters: c.clone(),
-        source: "Davies et al. 2018 (IEEE Micro 38(1)) Table 1: 23.6 pJ/synaptic op, 81/52 pJ per active/inactive neuron update, 1.7 pJ/spike".into(),
-    }
+    let source = "Davies et al. 2018 (IEEE Micro 38(1)) Table 1: 23.6 pJ/synaptic op, 81/52 pJ \
+                  per active/inactive neuron update, 1.7 pJ/spike";
+    EnergyEstimate::model("loihi", c, [neuron_j, synaptic_j, spike_j], source)
 }
 
 /// Modelled on-chip Loihi execution time, s: per step the slowest core's compartment updates
@@ -88,16 +103,9 @@ pub fn spinnaker_energy(c: &RunCounters) -> EnergyEstimate {
     let neuron_j = c.compartment_updates as f64 * SPINNAKER_NEURON_UPDATE_J;
     let synaptic_j = c.synaptic_events as f64 * SPINNAKER_SYNAPTIC_EVENT_J;
     let spike_j = c.packets as f64 * SPINNAKER_SYNAPTIC_EVENT_J;
-    EnergyEstimate {
-        backend: "spinnaker".into(),
-        kind: "model".into(),
-        neuron_j,
-        synaptic_j,
-        spike_j,
-        total_j: neuron_j + synaptic_j + spike_j,
-        counters: c.clone(),
-        source: "Stromatias et al. 2013 (IJCNN): 11 nJ/neuron update, 8 nJ/synaptic event (packets counted as synaptic events)".into(),
-    }
+    let source = "Stromatias et al. 2013 (IJCNN): 11 nJ/neuron update, 8 nJ/synaptic event \
+                  (packets counted as synaptic events)";
+    EnergyEstimate::model("spinnaker", c, [neuron_j, synaptic_j, spike_j], source)
 }
 
 /// One RAPL energy counter (`energy_uj`) read, µJ.

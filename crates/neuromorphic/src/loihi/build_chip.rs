@@ -102,15 +102,7 @@ impl Builder<'_> {
                 return Ok(());
             }
         }
-        let d = decay_u_float(tau, self.dt);
-        if (d as f64) <= DECAY_SCALE_TH {
-            return Err(NeuroError::DecayTooSmall {
-                block: blk.name.clone(),
-                what: "current (U)",
-                decay: d as f64,
-                tau_s: tau,
-            });
-        }
+        let d = checked_decay(&blk.name, "current (U)", decay_u_float(tau, self.dt), tau)?;
         blk.float.decay_u = d;
         blk.float.scale_u = true;
         blk.tau_s = Some(tau);
@@ -281,15 +273,7 @@ impl Builder<'_> {
             let Some((tau_rc, tau_ref, _amp)) = ens_params[i] else {
                 continue;
             };
-            let d_v = decay_v_float(tau_rc, dt);
-            if (d_v as f64) <= DECAY_SCALE_TH {
-                return Err(NeuroError::DecayTooSmall {
-                    block: e.name.clone(),
-                    what: "voltage (V)",
-                    decay: d_v as f64,
-                    tau_s: tau_rc,
-                });
-            }
+            let d_v = checked_decay(&e.name, "voltage (V)", decay_v_float(tau_rc, dt), tau_rc)?;
             let float = FloatCompartment {
                 decay_u: 1.0,
                 decay_v: d_v,
@@ -662,4 +646,18 @@ fn synapse_tau(s: Synapse) -> f64 {
         Synapse::None => 0.0,
         Synapse::Lowpass(t) => t,
     }
+}
+
+/// A float decay of time constant `tau_s` (s) that 12-bit decays can represent, or
+/// [`NeuroError::DecayTooSmall`] for block `block` (`what`: `current (U)` / `voltage (V)`).
+fn checked_decay(block: &str, what: &'static str, d: f32, tau_s: f64) -> Result<f32, NeuroError> {
+    if (d as f64) <= DECAY_SCALE_TH {
+        return Err(NeuroError::DecayTooSmall {
+            block: block.to_string(),
+            what,
+            decay: d as f64,
+            tau_s,
+        });
+    }
+    Ok(d)
 }
