@@ -36,7 +36,17 @@ fn main() {
         let t = s as f64 * 0.001;
         let w = std::f64::consts::TAU * t;
         let u = [0.5 * w.sin(), 0.5 * w.cos(), 0.2, -0.2];
-        lif.step_encoded(0.001, &bias, &enc, &u, None, &mut cur, &mut st, &mut out);
+        lif.step_encoded(
+            nef::CpuFeatures::detect(),
+            0.001,
+            &bias,
+            &enc,
+            &u,
+            None,
+            &mut cur,
+            &mut st,
+            &mut out,
+        );
         spikes += out.spiked.len();
     }
     let el = t0.elapsed().as_secs_f64();

@@ -3,6 +3,7 @@
 //! transform folded in, filter coefficients and the step schedule — that any backend can run.
 
 use crate::cache::{DecoderCache, KeyHasher};
+use crate::cpu::CpuFeatures;
 use crate::error::BuildError;
 use crate::network::*;
 use crate::neurons::NeuronType;
@@ -207,6 +208,9 @@ pub struct Model {
     pub levels: Vec<Vec<usize>>,
     /// Build statistics.
     pub stats: BuildStats,
+    /// The CPU features the step's kernels may use (detected once at build; narrow it, e.g.
+    /// to [`CpuFeatures::portable`], to run another kernel variant: same bits).
+    pub cpu: CpuFeatures,
 }
 
 impl Model {
@@ -1189,6 +1193,7 @@ pub fn build(net: &Network, dt: f64, seed: u64, opts: &BuildOptions) -> Result<M
         probes,
         levels,
         stats,
+        cpu: CpuFeatures::detect(),
     })
 }
 

@@ -19,23 +19,21 @@
 
 pub mod builder;
 pub mod cache;
+pub mod cpu;
 pub mod dists;
 pub mod error;
 pub mod fastmath;
-mod hot;
-#[cfg(target_arch = "x86_64")]
-mod lif_avx2;
 pub mod network;
 pub mod neurons;
-pub mod simulator;
-mod team;
+pub mod sim;
 
 pub use builder::{build, BuildOptions, BuildStats, CachePolicy, Model};
+pub use cpu::CpuFeatures;
 pub use dists::Dist;
 pub use error::{BackendError, BuildError, SimError};
 pub use network::*;
 pub use neurons::{Lif, LifRate, NeuronParams, NeuronState, NeuronType, StateLayout, StepOutput};
-pub use simulator::{
+pub use sim::{
     cpu_backend, Backend, BackendFactory, BackendReport, EnergyReport, ProbeData, SimCounters,
     SimOptions, Simulator,
 };

@@ -13,10 +13,10 @@
 //! the voltage (≥ 0) or, negated, the refractory time (< 0): one stream less to read and one less
 //! to write, and fewer instructions (a refractory neuron's voltage is 0 by construction).
 
-use crate::neurons::{
-    refractory_part, LifScratch, LifStep, StateLayout, StepOutput, BLOCK, LANES4,
+use super::step::{
+    encoded_current, put_scratch, refractory_part, take_scratch, LifScratch, LifStep, BLOCK, LANES4,
 };
-use crate::NeuronState;
+use crate::neurons::state::{NeuronState, StateLayout, StepOutput};
 use std::arch::x86_64::*;
 
 /// Where the input currents come from: a slice, or encoders × input + bias.
@@ -69,7 +69,7 @@ impl<const D: usize> Currents for Encoded<'_, D> {
     }
     #[inline(always)]
     fn j1(&self, i: usize) -> f64 {
-        crate::neurons::encoded_current(self.bias, &self.cols, &self.u, i)
+        encoded_current(self.bias, &self.cols, &self.u, i)
     }
 }
 
@@ -131,7 +131,7 @@ impl LifStep {
         debug_assert!(!PACKED || self.min_voltage.to_bits() == 0);
         let spiked = &mut out.spiked;
         spiked.clear();
-        let mut sc = crate::neurons::take_scratch();
+        let mut sc = take_scratch();
         let LifScratch {
             js,
             idx,
@@ -303,6 +303,6 @@ impl LifStep {
                 }
             }
         }
-        crate::neurons::put_scratch(sc);
+        put_scratch(sc);
     }
 }

@@ -1,0 +1,16 @@
+//! Neuron models (docs/semantics.md §1): the [`NeuronType`] interface, the population state,
+//! Nengo's spiking LIF (fractional refractory time, spike-time interpolation, branch-free and
+//! hand-vectorised kernels) and LIFRate. Other models (e.g. the Loihi model's) implement
+//! [`NeuronType`] too.
+
+mod lif;
+mod lif_rate;
+mod neuron_type;
+mod state;
+
+pub use lif::Lif;
+pub use lif_rate::{
+    check_lif_parameters, lif_gain_bias, lif_max_rate_intercept, lif_rate, LifRate,
+};
+pub use neuron_type::{bits_key, encode, transpose_encoders, NeuronParams, NeuronType};
+pub use state::{NeuronState, StateLayout, StepOutput};

@@ -1,0 +1,255 @@
+//! Turning a built model into a runnable simulator: the per-level plan of the parallel step,
+//! merged decoders, the huge-page step arrays, the initial state (and `reset`).
+
+use super::decode::{merge_decoders, MergedDecoders};
+use super::state::{padded_zeros, ConnState, EnsState, ProbeState, Simulator};
+use super::ProbeData;
+use super::{zero_threads, SimCounters};
+use crate::builder::{Model, ProbeSource, Signal, Sink, Source};
+use crate::error::BuildError;
+use crate::network::NodeOutput;
+use crate::neurons::StepOutput;
+use std::sync::Arc;
+
+fn signal_object(s: &Signal, n_ens: usize) -> usize {
+    match s {
+        Signal::NodeOut(n) => n_ens + n,
+        Signal::DirectEns(e) | Signal::Neurons(e) => *e,
+    }
+}
+
+/// The decoders of one ensemble's decoded outputs, merged (see [`merge_decoders`]).
+impl Simulator {
+    pub(crate) fn assemble(model: Arc<Model>, threads: Option<usize>) -> Result<Self, BuildError> {
+        if threads == Some(0) {
+            return Err(zero_threads());
+        }
+        let threads =
+            threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        let n_ens = model.ensembles.len();
+        // small models step on the calling thread alone: no helper threads are started
+        let parallel = threads > 1 && model.n_neurons() >= 2000 && n_ens > 1;
+        let helpers = if parallel { threads - 1 } else { 0 };
+        let team = super::team::Team::new(helpers).map_err(|e| BuildError::ThreadTeam {
+            helpers,
+            threads,
+            reason: e.to_string(),
+        })?;
+        let mut obj_level = vec![0usize; n_ens + model.nodes.len()];
+        for (l, objs) in model.levels.iter().enumerate() {
+            for &o in objs {
+                obj_level[o] = l;
+            }
+        }
+        let neural = |e: usize| model.ensembles[e].neuron.is_some();
+        let mut plan: Vec<(Vec<usize>, Vec<usize>, Vec<usize>)> = model
+            .levels
+            .iter()
+            .map(|objs| {
+                let nodes = objs
+                    .iter()
+                    .filter(|&&o| o >= n_ens)
+                    .map(|&o| o - n_ens)
+                    .collect();
+                // Direct ensembles have nothing to step: their value is their input
+                let ens = objs
+                    .iter()
+                    .copied()
+                    .filter(|&o| o < n_ens && neural(o))
+                    .collect();
+                (nodes, ens, Vec::new())
+            })
+            .collect();
+        // an ensemble of level 0 has no synapse=None input, so all of its input is the sum of
+        // its filtered connections, which its task can form itself
+        let own_inputs: Vec<bool> = (0..n_ens).map(|e| neural(e) && obj_level[e] == 0).collect();
+        let mut incoming = vec![Vec::new(); n_ens];
+        let mut outgoing = vec![Vec::new(); n_ens];
+        let (mut serial_sums, mut serial_updates) = (Vec::new(), Vec::new());
+        let mut side_updates = vec![Vec::new(); plan.len()];
+        let mut fanout = vec![0u64; n_ens];
+        for (ci, c) in model.connections.iter().enumerate() {
+            let pre_obj = match &c.source {
+                Source::Decoded { ens, .. } => {
+                    fanout[*ens] += c.size_out as u64;
+                    *ens
+                }
+                Source::Value { signal, .. } => signal_object(signal, n_ens),
+            };
+            if c.filter_a.is_none() {
+                plan[obj_level[pre_obj]].2.push(ci);
+                continue;
+            }
+            let sink_ens = match &c.sink {
+                Sink::EnsembleIn(e, _) | Sink::NeuronsIn(e, _) | Sink::Currents(e) => Some(*e),
+                Sink::NodeIn(..) => None,
+            };
+            match sink_ens {
+                Some(e) if own_inputs[e] => incoming[e].push(ci),
+                _ => serial_sums.push(ci),
+            }
+            match &c.source {
+                Source::Decoded { ens, .. } => outgoing[*ens].push(ci),
+                // a node's output is final once its level's nodes ran, a Direct ensemble's
+                // value (its input) once its level starts: the update can run inside that
+                // level's ensemble loop
+                Source::Value {
+                    signal: Signal::NodeOut(_) | Signal::DirectEns(_),
+                    ..
+                } => side_updates[obj_level[pre_obj]].push(ci),
+                Source::Value { .. } => serial_updates.push(ci),
+            }
+        }
+        let mut sim = Simulator {
+            ens: Vec::new(),
+            hot: super::hot::HotArrays::with_capacity(0),
+            node_in: Vec::new(),
+            node_out: Vec::new(),
+            conns: Vec::new(),
+            conn_dec: Vec::new(),
+            filt: Vec::new(),
+            filt_next: Vec::new(),
+            probes: Vec::new(),
+            plan,
+            own_inputs,
+            incoming,
+            outgoing,
+            serial_sums,
+            side_updates,
+            serial_updates,
+            counters: SimCounters::default(),
+            fanout,
+            n_steps: 0,
+            team,
+            model,
+        };
+        sim.reset();
+        Ok(sim)
+    }
+
+    /// Resets time, neuron state (initial voltages), filters, external inputs and probe data.
+    pub fn reset(&mut self) {
+        let m = &self.model;
+        let record_current: Vec<bool> = (0..m.ensembles.len())
+            .map(|e| {
+                m.probes
+                    .iter()
+                    .any(|p| matches!(p.source, ProbeSource::Current(x) if x == e))
+            })
+            .collect();
+        // merged decoders: the folded decoders of each decoded connection, then probe
+        let mut parts: Vec<Vec<(usize, &[f64])>> = vec![Vec::new(); m.ensembles.len()];
+        let mut conn_part = vec![None; m.connections.len()];
+        let mut probe_part = vec![None; m.probes.len()];
+        for (ci, c) in m.connections.iter().enumerate() {
+            if let Source::Decoded { ens, weights } = &c.source {
+                conn_part[ci] = Some((*ens, parts[*ens].len()));
+                parts[*ens].push((c.size_out, weights));
+            }
+        }
+        for (pi, p) in m.probes.iter().enumerate() {
+            if let ProbeSource::Decoded { ens, weights } = &p.source {
+                probe_part[pi] = Some((*ens, parts[*ens].len()));
+                parts[*ens].push((p.slice.len(), weights));
+            }
+        }
+        let mut merged: Vec<MergedDecoders> = m
+            .ensembles
+            .iter()
+            .zip(&parts)
+            .map(|(e, parts)| merge_decoders(e.n_neurons, parts))
+            .collect();
+        let mut take_map = |part: Option<(usize, usize)>| match part {
+            Some((e, k)) => std::mem::take(&mut merged[e].maps[k]),
+            None => Vec::new(),
+        };
+        let conn_dec: Vec<_> = conn_part.iter().map(|&p| take_map(p)).collect();
+        let probe_dec: Vec<_> = probe_part.iter().map(|&p| take_map(p)).collect();
+        let hot_len: usize = m
+            .ensembles
+            .iter()
+            .zip(&merged)
+            .map(|(e, md)| e.scaled_encoders.len() + e.bias.len() + md.weights.len())
+            .sum();
+        let mut hot = super::hot::HotArrays::with_capacity(hot_len);
+        let mut put = |x: &[f64]| hot.push(x);
+        self.ens = m
+            .ensembles
+            .iter()
+            .zip(record_current)
+            .zip(merged)
+            .map(|((e, rc), md)| EnsState {
+                enc_t: put(&crate::neurons::transpose_encoders(
+                    &e.scaled_encoders,
+                    e.n_neurons,
+                    e.dimensions,
+                )),
+                bias: put(&e.bias),
+                dec_w: put(&md.weights),
+                dec_width: md.width,
+                dec_val: padded_zeros(md.width),
+                input: padded_zeros(e.dimensions),
+                neuron_in: if e.has_neuron_input {
+                    vec![0.0; e.n_neurons]
+                } else {
+                    Vec::new()
+                },
+                current: Vec::with_capacity(e.n_neurons),
+                state: e
+                    .neuron
+                    .as_ref()
+                    .map(|t| t.init_state(e.initial_voltage.clone()))
+                    .unwrap_or_default(),
+                out: StepOutput::default(),
+                record_current: rc,
+            })
+            .collect();
+        self.hot = hot;
+        self.node_in = m.nodes.iter().map(|n| vec![0.0; n.size_in()]).collect();
+        self.node_out = m
+            .nodes
+            .iter()
+            .map(|n| match &n.output {
+                NodeOutput::Constant(v) => v.clone(),
+                _ => vec![0.0; n.size_out()],
+            })
+            .collect();
+        self.conns = m
+            .connections
+            .iter()
+            .map(|c| ConnState {
+                value: vec![0.0; c.size_out],
+                scratch: Vec::new(),
+            })
+            .collect();
+        self.conn_dec = conn_dec;
+        let filter_states = || -> Vec<Vec<f64>> {
+            m.connections
+                .iter()
+                .map(|c| padded_zeros(if c.filter_a.is_some() { c.size_out } else { 0 }))
+                .collect()
+        };
+        self.filt = filter_states();
+        self.filt_next = filter_states();
+        self.probes = m
+            .probes
+            .iter()
+            .zip(probe_dec)
+            .map(|(p, dec)| {
+                let w = p.slice.len();
+                ProbeState {
+                    dec,
+                    value: vec![0.0; w],
+                    filt: vec![0.0; w],
+                    scratch: Vec::new(),
+                    data: ProbeData {
+                        width: w,
+                        ..Default::default()
+                    },
+                }
+            })
+            .collect();
+        self.n_steps = 0;
+        self.counters = SimCounters::default();
+    }
+}

@@ -1,0 +1,441 @@
+//! One simulator step, phase by phase (docs/semantics.md §4), and the ensemble task of the
+//! parallel loop.
+
+use super::decode::{decode, neuron_vector};
+use super::state::{ConnState, EnsState, Simulator};
+use crate::builder::{apply_transform, check_output, Model, ProbeSource, Signal, Sink, Source};
+use crate::error::SimError;
+use crate::network::NodeOutput;
+
+impl Simulator {
+    pub(crate) fn step_inner(&mut self) -> Result<(), SimError> {
+        let model = self.model.clone();
+        let dt = model.dt;
+        self.n_steps += 1;
+        let step = self.n_steps;
+        let t = step as f64 * dt;
+        let bad = |object: &str, problem: String| SimError::BadValue {
+            object: object.to_string(),
+            step,
+            time_s: t,
+            problem,
+        };
+
+        // 1. reset accumulators, add filtered connection outputs (state from the previous step);
+        //    the ensembles with `own_inputs` do this in their task (step_ensemble)
+        for (e, own) in self.ens.iter_mut().zip(&self.own_inputs) {
+            if !own {
+                e.input.fill(0.0);
+                e.neuron_in.fill(0.0);
+            }
+        }
+        for v in &mut self.node_in {
+            v.fill(0.0);
+        }
+        for &ci in &self.serial_sums {
+            let sink = &model.connections[ci].sink;
+            add_to_sink(
+                &model,
+                sink,
+                &self.filt[ci],
+                &mut self.ens,
+                &mut self.node_in,
+            );
+        }
+
+        // 2. levels of the synapse=None graph
+        for (level, (nodes, ens_ids, unfiltered)) in self.plan.iter().enumerate() {
+            for &n in nodes {
+                let node = &model.nodes[n];
+                let name = || {
+                    if node.label.is_empty() {
+                        format!("node {n}")
+                    } else {
+                        format!("node \"{}\"", node.label)
+                    }
+                };
+                match &node.output {
+                    NodeOutput::Constant(_) | NodeOutput::External(_) => {}
+                    NodeOutput::Passthrough(_) => {
+                        let (i, o) = (&self.node_in[n], &mut self.node_out[n]);
+                        o.copy_from_slice(i);
+                    }
+                    NodeOutput::Time { size_out, f } => {
+                        let y = f(t);
+                        check_output(&y, *size_out)
+                            .map_err(|p| bad(&name(), format!("output {p}")))?;
+                        self.node_out[n].copy_from_slice(&y);
+                    }
+                    NodeOutput::TimeInput { size_out, f, .. } => {
+                        let y = f(t, &self.node_in[n]);
+                        check_output(&y, *size_out)
+                            .map_err(|p| bad(&name(), format!("output {p}")))?;
+                        self.node_out[n].copy_from_slice(&y);
+                    }
+                }
+            }
+            // the filter updates of step 3 that depend on this level's nodes and Direct
+            // ensembles only: one more item of the level's loop, its tail item, taken by
+            // whichever thread runs out of its own ensembles first
+            let side_error = std::sync::Mutex::new(None::<SimError>);
+            let conns = super::team::SharedMut(self.conns.as_mut_ptr());
+            let filt_next = super::team::SharedMut(self.filt_next.as_mut_ptr());
+            let ens = super::team::SharedMut(self.ens.as_mut_ptr());
+            let side = || {
+                for &ci in &self.side_updates[level] {
+                    let c = &model.connections[ci];
+                    let a = c.filter_a.expect("a filtered connection");
+                    // SAFETY: the ensemble tasks touch neither `conns` nor the next states of
+                    // connections from nodes and Direct ensembles, and the signals read here
+                    // (node outputs, Direct ensembles' inputs) are not written during the loop
+                    let (cs, next) = unsafe { (&mut *conns.at(ci), &mut *filt_next.at(ci)) };
+                    // SAFETY: only Direct ensembles are read (no task steps them)
+                    let ens_at = |e: usize| unsafe { &*ens.at(e) };
+                    if let Err(p) =
+                        compute_value(&model, ci, ens_at, &self.node_out, &self.conn_dec[ci], cs)
+                    {
+                        let mut g = side_error.lock().unwrap_or_else(|p| p.into_inner());
+                        *g = Some(bad(&c.name, p));
+                        return;
+                    }
+                    lowpass_update(a, &self.filt[ci], &cs.value, next);
+                }
+            };
+            let task = EnsembleTask {
+                model: &model,
+                own_inputs: &self.own_inputs,
+                incoming: &self.incoming,
+                outgoing: &self.outgoing,
+                filt: &self.filt,
+                filt_next,
+                dec: &self.conn_dec,
+                hot: self.hot.as_slice(),
+            };
+            let run = |k: usize| {
+                let Some(&i) = ens_ids.get(k) else {
+                    return side();
+                };
+                // SAFETY: `ens_ids` are distinct indices into `self.ens`, and the team hands each
+                // k to one thread; `self.ens` outlives the loop.
+                let st = unsafe { &mut *ens.at(i) };
+                // SAFETY: the connections in `outgoing[i]` have ensemble i as their only pre, so
+                // no other task of this loop touches their next state; `filt` is not written
+                // during the loop.
+                unsafe { task.step_ensemble(i, st) };
+            };
+            // odd steps run each thread's ensembles backwards: see `team`
+            self.team
+                .run(ens_ids.len() + 1, self.n_steps % 2 == 1, &run);
+            if let Some(e) = side_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+                return Err(e);
+            }
+            for &ci in unfiltered {
+                let c = &model.connections[ci];
+                let cs = &mut self.conns[ci];
+                compute_value(
+                    &model,
+                    ci,
+                    |e| &self.ens[e],
+                    &self.node_out,
+                    &self.conn_dec[ci],
+                    cs,
+                )
+                .map_err(|p| bad(&c.name, p))?;
+                add_to_sink(
+                    &model,
+                    &c.sink,
+                    &self.conns[ci].value,
+                    &mut self.ens,
+                    &mut self.node_in,
+                );
+            }
+        }
+
+        // 3. the filtered connections updated neither by an ensemble's task nor by a loop item
+        //    (those from neuron outputs) update from this step's values; then the new states
+        //    become current
+        for &ci in &self.serial_updates {
+            let c = &model.connections[ci];
+            let a = c.filter_a.expect("a filtered connection");
+            let cs = &mut self.conns[ci];
+            compute_value(
+                &model,
+                ci,
+                |e| &self.ens[e],
+                &self.node_out,
+                &self.conn_dec[ci],
+                cs,
+            )
+            .map_err(|p| bad(&c.name, p))?;
+            lowpass_update(a, &self.filt[ci], &cs.value, &mut self.filt_next[ci]);
+        }
+        std::mem::swap(&mut self.filt, &mut self.filt_next);
+
+        // 4. probes
+        for (pi, p) in model.probes.iter().enumerate() {
+            let ps = &mut self.probes[pi];
+            match &p.source {
+                ProbeSource::Decoded { ens, .. } => {
+                    let dv = &self.ens[*ens].dec_val;
+                    for (v, &(col, a)) in ps.value.iter_mut().zip(&ps.dec) {
+                        *v = a * dv[col];
+                    }
+                }
+                ProbeSource::Signal(s) => {
+                    read_signal(
+                        &model,
+                        s,
+                        p.slice.clone(),
+                        |e| &self.ens[e],
+                        &self.node_out,
+                        &mut ps.scratch,
+                    );
+                    ps.value.copy_from_slice(&ps.scratch);
+                }
+                ProbeSource::EnsembleInput(e) => ps
+                    .value
+                    .copy_from_slice(&self.ens[*e].input[p.slice.clone()]),
+                ProbeSource::Voltage(e) => {
+                    let st = &self.ens[*e].state;
+                    for (x, i) in ps.value.iter_mut().zip(p.slice.clone()) {
+                        *x = st.voltage_at(i);
+                    }
+                }
+                ProbeSource::Current(e) => ps
+                    .value
+                    .copy_from_slice(&self.ens[*e].current[p.slice.clone()]),
+            }
+            let record = (step as f64) % p.period_steps < 1.0;
+            if record && !p.keep_history {
+                ps.data.data.clear();
+                ps.data.times.clear();
+            }
+            match p.filter_a {
+                Some(a) => {
+                    if record {
+                        ps.data.data.extend_from_slice(&ps.filt);
+                        ps.data.times.push(t);
+                    }
+                    let b = 1.0 - a;
+                    for (x, u) in ps.filt.iter_mut().zip(&ps.value) {
+                        *x = a * *x + b * u;
+                    }
+                }
+                None => {
+                    if record {
+                        ps.data.data.extend_from_slice(&ps.value);
+                        ps.data.times.push(t);
+                    }
+                }
+            }
+        }
+
+        // counters
+        self.counters.steps += 1;
+        for (i, (e, st)) in model.ensembles.iter().zip(&self.ens).enumerate() {
+            self.counters.neuron_updates += e.n_neurons as u64;
+            let s = st.out.spiked.len() as u64;
+            self.counters.spikes += s;
+            self.counters.synaptic_events += s * self.fanout[i];
+        }
+        Ok(())
+    }
+}
+
+/// `ens(e)` is ensemble e's state (a function, so an item of a parallel loop can reach the
+/// ensembles it reads without borrowing the others).
+pub(crate) fn read_signal<'a>(
+    model: &Model,
+    s: &Signal,
+    slice: std::ops::Range<usize>,
+    ens: impl Fn(usize) -> &'a EnsState,
+    node_out: &[Vec<f64>],
+    dst: &mut Vec<f64>,
+) {
+    match s {
+        Signal::NodeOut(n) => {
+            dst.clear();
+            dst.extend_from_slice(&node_out[*n][slice]);
+        }
+        Signal::DirectEns(e) => {
+            dst.clear();
+            dst.extend_from_slice(&ens(*e).input[slice]);
+        }
+        Signal::Neurons(e) => {
+            let h = model.ensembles[*e]
+                .neuron
+                .as_ref()
+                .map_or(0.0, |t| t.amplitude())
+                / model.dt;
+            neuron_vector(&ens(*e).out, h, slice, dst);
+        }
+    }
+}
+
+pub(crate) fn compute_value<'a>(
+    model: &Model,
+    ci: usize,
+    ens: impl Fn(usize) -> &'a EnsState,
+    node_out: &[Vec<f64>],
+    dec: &[(usize, f64)],
+    cs: &mut ConnState,
+) -> Result<(), String> {
+    let c = &model.connections[ci];
+    match &c.source {
+        Source::Decoded { ens: e, .. } => {
+            let dv = &ens(*e).dec_val;
+            for (v, &(col, a)) in cs.value.iter_mut().zip(dec) {
+                *v = a * dv[col];
+            }
+        }
+        Source::Value {
+            signal,
+            slice,
+            function,
+            transform,
+        } => {
+            read_signal(model, signal, slice.clone(), ens, node_out, &mut cs.scratch);
+            match function {
+                Some((fsize, f)) => {
+                    let y = f(&cs.scratch);
+                    check_output(&y, *fsize)
+                        .map_err(|p| format!("function {p} for input {:?}", cs.scratch))?;
+                    apply_transform(transform, &y, &mut cs.value);
+                }
+                None => apply_transform(transform, &cs.scratch, &mut cs.value),
+            }
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn add_to_sink(
+    model: &Model,
+    sink: &Sink,
+    value: &[f64],
+    ens: &mut [EnsState],
+    node_in: &mut [Vec<f64>],
+) {
+    match sink {
+        Sink::NodeIn(n, r) => {
+            for (x, v) in node_in[*n][r.clone()].iter_mut().zip(value) {
+                *x += v;
+            }
+        }
+        Sink::EnsembleIn(e, _) | Sink::Currents(e) | Sink::NeuronsIn(e, _) => {
+            add_into_ensemble(model, sink, value, &mut ens[*e]);
+        }
+    }
+}
+
+/// [`add_to_sink`] for a sink in ensemble `st` (a node sink is ignored).
+pub(crate) fn add_into_ensemble(model: &Model, sink: &Sink, value: &[f64], st: &mut EnsState) {
+    match sink {
+        Sink::EnsembleIn(_, r) => {
+            for (x, v) in st.input[r.clone()].iter_mut().zip(value) {
+                *x += v;
+            }
+        }
+        Sink::Currents(_) => {
+            for (x, v) in st.neuron_in.iter_mut().zip(value) {
+                *x += v;
+            }
+        }
+        Sink::NeuronsIn(e, r) => {
+            let gain = &model.ensembles[*e].gain[r.clone()];
+            for ((x, v), g) in st.neuron_in[r.clone()].iter_mut().zip(value).zip(gain) {
+                *x += g * v;
+            }
+        }
+        Sink::NodeIn(..) => {}
+    }
+}
+
+/// ZOH Lowpass step `X_next = a·X + (1 − a)·u`.
+#[inline]
+pub(crate) fn lowpass_update(a: f64, x: &[f64], u: &[f64], next: &mut [f64]) {
+    let b = 1.0 - a;
+    for ((n, x), u) in next.iter_mut().zip(x).zip(u) {
+        *n = a * *x + b * u;
+    }
+}
+
+/// What the task of one neural ensemble reads and writes (see the module docs).
+pub(crate) struct EnsembleTask<'a> {
+    model: &'a Model,
+    own_inputs: &'a [bool],
+    incoming: &'a [Vec<usize>],
+    outgoing: &'a [Vec<usize>],
+    filt: &'a [Vec<f64>],
+    filt_next: super::team::SharedMut<Vec<f64>>,
+    /// `Simulator::hot`.
+    hot: &'a [f64],
+    /// `Simulator::conn_dec`.
+    dec: &'a [Vec<(usize, f64)>],
+}
+
+impl EnsembleTask<'_> {
+    /// Ensemble `i`'s part of a step: its inputs (if `own_inputs`), encode + neuron step,
+    /// decode, and the filter updates of its outgoing decoded connections.
+    ///
+    /// # Safety
+    /// `st` is ensemble `i`'s state, and no other thread touches the `filt_next` entries of
+    /// `outgoing[i]` meanwhile (each connection has one pre).
+    unsafe fn step_ensemble(&self, i: usize, st: &mut EnsState) {
+        let model = self.model;
+        let dt = model.dt;
+        let e = &model.ensembles[i];
+        if self.own_inputs[i] {
+            st.input.fill(0.0);
+            st.neuron_in.fill(0.0);
+            for &ci in &self.incoming[i] {
+                add_into_ensemble(model, &model.connections[ci].sink, &self.filt[ci], st);
+            }
+        }
+        let Some(t) = &e.neuron else { return };
+        let extra = if e.has_neuron_input {
+            Some(st.neuron_in.as_slice())
+        } else {
+            None
+        };
+        let (bias, enc_t) = (&self.hot[st.bias.clone()], &self.hot[st.enc_t.clone()]);
+        if st.record_current {
+            crate::neurons::encode(bias, enc_t, &st.input, extra, &mut st.current);
+            t.step(dt, &st.current, &mut st.state, &mut st.out);
+        } else {
+            t.step_encoded(
+                self.model.cpu,
+                dt,
+                bias,
+                enc_t,
+                &st.input,
+                extra,
+                &mut st.current,
+                &mut st.state,
+                &mut st.out,
+            );
+        }
+        if st.dec_width > 0 {
+            let h = t.amplitude() / dt;
+            decode(
+                &self.hot[st.dec_w.clone()],
+                st.dec_width,
+                &st.out,
+                h,
+                &mut st.dec_val,
+            );
+        }
+        for &ci in &self.outgoing[i] {
+            let a = model.connections[ci]
+                .filter_a
+                .expect("a filtered connection");
+            let b = 1.0 - a;
+            // SAFETY: the caller's guarantee: this task alone writes this entry
+            let next = unsafe { &mut *self.filt_next.at(ci) };
+            // the value f·dec_val goes straight into the filter (`lowpass_update`'s operations)
+            for ((n, x), &(col, f)) in next.iter_mut().zip(&self.filt[ci]).zip(&self.dec[ci]) {
+                *n = a * *x + b * (f * st.dec_val[col]);
+            }
+        }
+    }
+}
