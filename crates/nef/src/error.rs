@@ -92,6 +92,13 @@ pub enum BuildError {
         /// The operating system's reason.
         reason: String,
     },
+    /// An internal invariant of the built simulator does not hold (a bug in `nef`: please
+    /// report it with the network).
+    #[error("internal error: {what}")]
+    Internal {
+        /// The invariant that failed.
+        what: String,
+    },
     /// The decoder solve failed (e.g. a non-positive pivot in the Cholesky factorisation).
     #[error("{object}: decoder solve failed: {reason}")]
     SolverFailed {

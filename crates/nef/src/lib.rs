@@ -17,6 +17,11 @@
 //! assert_eq!(sim.data(p).rows(), 200);
 //! ```
 
+// The crate's `unsafe` (SIMD kernels, the huge-page mapping, the parallel step's disjoint
+// writes) is all here, and each block says why it is sound.
+#![deny(unsafe_op_in_unsafe_fn)]
+#![deny(clippy::undocumented_unsafe_blocks)]
+
 pub mod builder;
 pub mod cache;
 pub mod cpu;

@@ -18,7 +18,6 @@ fn signal_object(s: &Signal, n_ens: usize) -> usize {
     }
 }
 
-/// The decoders of one ensemble's decoded outputs, merged (see [`merge_decoders`]).
 impl Simulator {
     pub(crate) fn assemble(model: Arc<Model>, threads: Option<usize>) -> Result<Self, BuildError> {
         if threads == Some(0) {
@@ -123,8 +122,79 @@ impl Simulator {
             team,
             model,
         };
+        sim.check_parallel_plan()
+            .map_err(|what| BuildError::Internal { what })?;
         sim.reset();
         Ok(sim)
+    }
+
+    /// Checks what the `unsafe` accesses of the parallel step (`step.rs`) rely on, so that a
+    /// plan breaking it is an error at build time instead of a data race: every item of a
+    /// level's loop is a distinct neural ensemble (stepped by one task alone; Direct ensembles,
+    /// which the tail item reads, are never stepped); each ensemble's outgoing filtered
+    /// connections are decoded from it alone; the tail items update only connections from nodes
+    /// and Direct ensembles; and every filtered connection's next state has exactly one writer
+    /// (its ensemble's task, a tail item, or the calling thread after the loop).
+    pub(crate) fn check_parallel_plan(&self) -> Result<(), String> {
+        let m = &self.model;
+        let n_ens = m.ensembles.len();
+        let mut stepped = vec![false; n_ens];
+        for (l, (_, ens_ids, _)) in self.plan.iter().enumerate() {
+            for &i in ens_ids {
+                if i >= n_ens || m.ensembles[i].neuron.is_none() {
+                    return Err(format!("level {l}: loop item {i} is not a neural ensemble"));
+                }
+                if std::mem::replace(&mut stepped[i], true) {
+                    return Err(format!("ensemble {i} is an item of more than one loop"));
+                }
+            }
+        }
+        let mut writer: Vec<Option<String>> = vec![None; m.connections.len()];
+        let mut claim = |ci: usize, who: String| match &writer[ci] {
+            Some(first) => Err(format!(
+                "connection {ci}: next filter state written by {first} and by {who}"
+            )),
+            None => {
+                writer[ci] = Some(who);
+                Ok(())
+            }
+        };
+        for (i, out) in self.outgoing.iter().enumerate() {
+            for &ci in out {
+                if !matches!(m.connections[ci].source, Source::Decoded { ens, .. } if ens == i) {
+                    return Err(format!(
+                        "connection {ci} is updated by ensemble {i}'s task but not decoded from it"
+                    ));
+                }
+                claim(ci, format!("ensemble {i}'s task"))?;
+            }
+        }
+        for (l, side) in self.side_updates.iter().enumerate() {
+            for &ci in side {
+                if !matches!(
+                    m.connections[ci].source,
+                    Source::Value {
+                        signal: Signal::NodeOut(_) | Signal::DirectEns(_),
+                        ..
+                    }
+                ) {
+                    return Err(format!(
+                        "connection {ci} is updated by level {l}'s tail item but not from a node \
+                         or a Direct ensemble"
+                    ));
+                }
+                claim(ci, format!("level {l}'s tail item"))?;
+            }
+        }
+        for &ci in &self.serial_updates {
+            claim(ci, "the calling thread".to_string())?;
+        }
+        for (ci, c) in m.connections.iter().enumerate() {
+            if c.filter_a.is_some() && writer[ci].is_none() {
+                return Err(format!("filtered connection {ci} is never updated"));
+            }
+        }
+        Ok(())
     }
 
     /// Resets time, neuron state (initial voltages), filters, external inputs and probe data.
@@ -251,5 +321,70 @@ impl Simulator {
             .collect();
         self.n_steps = 0;
         self.counters = SimCounters::default();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::*;
+
+    /// A model with two neural ensembles in one loop, a Direct ensemble and a node feeding
+    /// them, and filtered connections of every kind.
+    fn sim() -> Simulator {
+        let mut net = Network::new();
+        let stim = net.add_node(Node::time(1, |t| vec![t.sin()]));
+        let a = net.add_ensemble(Ensemble::new(1200, 1).label("a"));
+        let b = net.add_ensemble(Ensemble::new(1200, 1).label("b"));
+        let d = net.add_ensemble(
+            Ensemble::new(1, 1)
+                .neuron_type(NeuronModel::Direct)
+                .label("d"),
+        );
+        net.connect(stim, a, Connection::new());
+        net.connect(stim, d, Connection::new());
+        net.connect(d, b, Connection::new());
+        net.connect(a, b, Connection::new());
+        net.connect(b, a, Connection::new());
+        let opts = SimOptions {
+            threads: Some(2),
+            build: BuildOptions {
+                cache: CachePolicy::Disabled,
+                ..Default::default()
+            },
+        };
+        Simulator::with_options(&net, 0.001, 1, opts).unwrap()
+    }
+
+    #[test]
+    fn the_parallel_plan_is_checked_and_holds() {
+        let mut s = sim();
+        assert_eq!(s.check_parallel_plan(), Ok(()));
+        // an ensemble stepped by two loop items
+        let i = s.plan[0].1[0];
+        s.plan[0].1.push(i);
+        assert!(s
+            .check_parallel_plan()
+            .unwrap_err()
+            .contains("more than one loop"));
+        s.plan[0].1.pop();
+        // a connection with two writers of its next state
+        let ci = s.outgoing[i][0];
+        s.serial_updates.push(ci);
+        let e = s.check_parallel_plan().unwrap_err();
+        assert!(
+            e.contains("written by ensemble") && e.contains("calling thread"),
+            "{e}"
+        );
+        s.serial_updates.pop();
+        // a task updating a connection that is not its own
+        let other = (0..s.outgoing.len())
+            .find(|&k| k != i && !s.outgoing[k].is_empty())
+            .unwrap();
+        let foreign = s.outgoing[other].pop().unwrap();
+        s.outgoing[i].push(foreign);
+        assert!(s
+            .check_parallel_plan()
+            .unwrap_err()
+            .contains("not decoded from it"));
     }
 }

@@ -3,6 +3,7 @@
 
 use crate::neurons::StepOutput;
 
+/// The decoders of one ensemble's decoded outputs, merged (see [`merge_decoders`]).
 pub(crate) struct MergedDecoders {
     /// Distinct columns, row-major `n × width`.
     pub(crate) weights: Vec<f64>,

@@ -7,22 +7,52 @@ use crate::builder::{apply_transform, check_output, Model, ProbeSource, Signal, 
 use crate::error::SimError;
 use crate::network::NodeOutput;
 
+/// The step being run, for error messages.
+#[derive(Clone, Copy)]
+struct StepAt {
+    /// Step number (the first is 1).
+    step: u64,
+    /// Simulated time at the end of the step, t = step·dt (s).
+    time_s: f64,
+}
+
+impl StepAt {
+    /// A bad value of `object` in this step.
+    fn bad(&self, object: &str, problem: String) -> SimError {
+        SimError::BadValue {
+            object: object.to_string(),
+            step: self.step,
+            time_s: self.time_s,
+            problem,
+        }
+    }
+}
+
 impl Simulator {
+    /// One step at t = n·dt, phase by phase (the order of the module docs).
     pub(crate) fn step_inner(&mut self) -> Result<(), SimError> {
         let model = self.model.clone();
-        let dt = model.dt;
         self.n_steps += 1;
-        let step = self.n_steps;
-        let t = step as f64 * dt;
-        let bad = |object: &str, problem: String| SimError::BadValue {
-            object: object.to_string(),
-            step,
-            time_s: t,
-            problem,
+        let at = StepAt {
+            step: self.n_steps,
+            time_s: self.n_steps as f64 * model.dt,
         };
+        self.add_filtered_inputs(&model);
+        for level in 0..self.plan.len() {
+            self.run_nodes(&model, level, at)?;
+            self.run_ensembles(&model, level, at)?;
+            self.add_unfiltered(&model, level, at)?;
+        }
+        self.update_remaining_filters(&model, at)?;
+        std::mem::swap(&mut self.filt, &mut self.filt_next);
+        self.record_probes(&model, at);
+        self.count_work(&model);
+        Ok(())
+    }
 
-        // 1. reset accumulators, add filtered connection outputs (state from the previous step);
-        //    the ensembles with `own_inputs` do this in their task (step_ensemble)
+    /// Step 1: reset the accumulators and add the filtered connection outputs (state from the
+    /// previous step); the ensembles with `own_inputs` do this in their task (`step_ensemble`).
+    fn add_filtered_inputs(&mut self, model: &Model) {
         for (e, own) in self.ens.iter_mut().zip(&self.own_inputs) {
             if !own {
                 e.input.fill(0.0);
@@ -35,143 +65,163 @@ impl Simulator {
         for &ci in &self.serial_sums {
             let sink = &model.connections[ci].sink;
             add_to_sink(
-                &model,
+                model,
                 sink,
                 &self.filt[ci],
                 &mut self.ens,
                 &mut self.node_in,
             );
         }
+    }
 
-        // 2. levels of the synapse=None graph
-        for (level, (nodes, ens_ids, unfiltered)) in self.plan.iter().enumerate() {
-            for &n in nodes {
-                let node = &model.nodes[n];
-                let name = || {
-                    if node.label.is_empty() {
-                        format!("node {n}")
-                    } else {
-                        format!("node \"{}\"", node.label)
-                    }
-                };
-                match &node.output {
-                    NodeOutput::Constant(_) | NodeOutput::External(_) => {}
-                    NodeOutput::Passthrough(_) => {
-                        let (i, o) = (&self.node_in[n], &mut self.node_out[n]);
-                        o.copy_from_slice(i);
-                    }
-                    NodeOutput::Time { size_out, f } => {
-                        let y = f(t);
-                        check_output(&y, *size_out)
-                            .map_err(|p| bad(&name(), format!("output {p}")))?;
-                        self.node_out[n].copy_from_slice(&y);
-                    }
-                    NodeOutput::TimeInput { size_out, f, .. } => {
-                        let y = f(t, &self.node_in[n]);
-                        check_output(&y, *size_out)
-                            .map_err(|p| bad(&name(), format!("output {p}")))?;
-                        self.node_out[n].copy_from_slice(&y);
-                    }
-                }
-            }
-            // the filter updates of step 3 that depend on this level's nodes and Direct
-            // ensembles only: one more item of the level's loop, its tail item, taken by
-            // whichever thread runs out of its own ensembles first
-            let side_error = std::sync::Mutex::new(None::<SimError>);
-            let conns = super::team::SharedMut(self.conns.as_mut_ptr());
-            let filt_next = super::team::SharedMut(self.filt_next.as_mut_ptr());
-            let ens = super::team::SharedMut(self.ens.as_mut_ptr());
-            let side = || {
-                for &ci in &self.side_updates[level] {
-                    let c = &model.connections[ci];
-                    let a = c.filter_a.expect("a filtered connection");
-                    // SAFETY: the ensemble tasks touch neither `conns` nor the next states of
-                    // connections from nodes and Direct ensembles, and the signals read here
-                    // (node outputs, Direct ensembles' inputs) are not written during the loop
-                    let (cs, next) = unsafe { (&mut *conns.at(ci), &mut *filt_next.at(ci)) };
-                    // SAFETY: only Direct ensembles are read (no task steps them)
-                    let ens_at = |e: usize| unsafe { &*ens.at(e) };
-                    if let Err(p) =
-                        compute_value(&model, ci, ens_at, &self.node_out, &self.conn_dec[ci], cs)
-                    {
-                        let mut g = side_error.lock().unwrap_or_else(|p| p.into_inner());
-                        *g = Some(bad(&c.name, p));
-                        return;
-                    }
-                    lowpass_update(a, &self.filt[ci], &cs.value, next);
+    /// Step 2, first part of a level: its nodes compute their output.
+    fn run_nodes(&mut self, model: &Model, level: usize, at: StepAt) -> Result<(), SimError> {
+        let t = at.time_s;
+        for &n in &self.plan[level].0 {
+            let node = &model.nodes[n];
+            let name = || {
+                if node.label.is_empty() {
+                    format!("node {n}")
+                } else {
+                    format!("node \"{}\"", node.label)
                 }
             };
-            let task = EnsembleTask {
-                model: &model,
-                own_inputs: &self.own_inputs,
-                incoming: &self.incoming,
-                outgoing: &self.outgoing,
-                filt: &self.filt,
-                filt_next,
-                dec: &self.conn_dec,
-                hot: self.hot.as_slice(),
-            };
-            let run = |k: usize| {
-                let Some(&i) = ens_ids.get(k) else {
-                    return side();
-                };
-                // SAFETY: `ens_ids` are distinct indices into `self.ens`, and the team hands each
-                // k to one thread; `self.ens` outlives the loop.
-                let st = unsafe { &mut *ens.at(i) };
-                // SAFETY: the connections in `outgoing[i]` have ensemble i as their only pre, so
-                // no other task of this loop touches their next state; `filt` is not written
-                // during the loop.
-                unsafe { task.step_ensemble(i, st) };
-            };
-            // odd steps run each thread's ensembles backwards: see `team`
-            self.team
-                .run(ens_ids.len() + 1, self.n_steps % 2 == 1, &run);
-            if let Some(e) = side_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
-                return Err(e);
-            }
-            for &ci in unfiltered {
-                let c = &model.connections[ci];
-                let cs = &mut self.conns[ci];
-                compute_value(
-                    &model,
-                    ci,
-                    |e| &self.ens[e],
-                    &self.node_out,
-                    &self.conn_dec[ci],
-                    cs,
-                )
-                .map_err(|p| bad(&c.name, p))?;
-                add_to_sink(
-                    &model,
-                    &c.sink,
-                    &self.conns[ci].value,
-                    &mut self.ens,
-                    &mut self.node_in,
-                );
+            match &node.output {
+                NodeOutput::Constant(_) | NodeOutput::External(_) => {}
+                NodeOutput::Passthrough(_) => {
+                    let (i, o) = (&self.node_in[n], &mut self.node_out[n]);
+                    o.copy_from_slice(i);
+                }
+                NodeOutput::Time { size_out, f } => {
+                    let y = f(t);
+                    check_output(&y, *size_out)
+                        .map_err(|p| at.bad(&name(), format!("output {p}")))?;
+                    self.node_out[n].copy_from_slice(&y);
+                }
+                NodeOutput::TimeInput { size_out, f, .. } => {
+                    let y = f(t, &self.node_in[n]);
+                    check_output(&y, *size_out)
+                        .map_err(|p| at.bad(&name(), format!("output {p}")))?;
+                    self.node_out[n].copy_from_slice(&y);
+                }
             }
         }
+        Ok(())
+    }
 
-        // 3. the filtered connections updated neither by an ensemble's task nor by a loop item
-        //    (those from neuron outputs) update from this step's values; then the new states
-        //    become current
-        for &ci in &self.serial_updates {
+    /// Step 2, the parallel loop of a level: each neural ensemble's task (inputs, encode, neuron
+    /// step, decode, its outgoing filters), plus one tail item with the filter updates of step 3
+    /// that depend on this level's nodes and Direct ensembles only, taken by whichever thread
+    /// runs out of its own ensembles first.
+    fn run_ensembles(&mut self, model: &Model, level: usize, at: StepAt) -> Result<(), SimError> {
+        let ens_ids = &self.plan[level].1;
+        let side_error = std::sync::Mutex::new(None::<SimError>);
+        let conns = super::team::SharedMut(self.conns.as_mut_ptr());
+        let filt_next = super::team::SharedMut(self.filt_next.as_mut_ptr());
+        let ens = super::team::SharedMut(self.ens.as_mut_ptr());
+        let side = || {
+            for &ci in &self.side_updates[level] {
+                let c = &model.connections[ci];
+                let a = c.filter_a.expect("a filtered connection");
+                // SAFETY: the ensemble tasks touch neither `conns` nor the next states of
+                // connections from nodes and Direct ensembles, and the signals read here
+                // (node outputs, Direct ensembles' inputs) are not written during the loop
+                let (cs, next) = unsafe { (&mut *conns.at(ci), &mut *filt_next.at(ci)) };
+                // SAFETY: only Direct ensembles are read (no task steps them)
+                let ens_at = |e: usize| unsafe { &*ens.at(e) };
+                if let Err(p) =
+                    compute_value(model, ci, ens_at, &self.node_out, &self.conn_dec[ci], cs)
+                {
+                    let mut g = side_error.lock().unwrap_or_else(|p| p.into_inner());
+                    *g = Some(at.bad(&c.name, p));
+                    return;
+                }
+                lowpass_update(a, &self.filt[ci], &cs.value, next);
+            }
+        };
+        let task = EnsembleTask {
+            model,
+            own_inputs: &self.own_inputs,
+            incoming: &self.incoming,
+            outgoing: &self.outgoing,
+            filt: &self.filt,
+            filt_next,
+            dec: &self.conn_dec,
+            hot: self.hot.as_slice(),
+        };
+        let run = |k: usize| {
+            let Some(&i) = ens_ids.get(k) else {
+                return side();
+            };
+            // SAFETY: `ens_ids` are distinct indices into `self.ens`, and the team hands each
+            // k to one thread; `self.ens` outlives the loop.
+            let st = unsafe { &mut *ens.at(i) };
+            // SAFETY: the connections in `outgoing[i]` have ensemble i as their only pre, so
+            // no other task of this loop touches their next state; `filt` is not written
+            // during the loop.
+            unsafe { task.step_ensemble(i, st) };
+        };
+        // odd steps run each thread's ensembles backwards: see `team`
+        self.team
+            .run(ens_ids.len() + 1, self.n_steps % 2 == 1, &run);
+        if let Some(e) = side_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// Step 2, last part of a level: the unfiltered (`synapse=None`) connections leaving it add
+    /// their value into their targets.
+    fn add_unfiltered(&mut self, model: &Model, level: usize, at: StepAt) -> Result<(), SimError> {
+        for &ci in &self.plan[level].2 {
             let c = &model.connections[ci];
-            let a = c.filter_a.expect("a filtered connection");
             let cs = &mut self.conns[ci];
             compute_value(
-                &model,
+                model,
                 ci,
                 |e| &self.ens[e],
                 &self.node_out,
                 &self.conn_dec[ci],
                 cs,
             )
-            .map_err(|p| bad(&c.name, p))?;
+            .map_err(|p| at.bad(&c.name, p))?;
+            add_to_sink(
+                model,
+                &c.sink,
+                &self.conns[ci].value,
+                &mut self.ens,
+                &mut self.node_in,
+            );
+        }
+        Ok(())
+    }
+
+    /// Step 3: the filtered connections updated neither by an ensemble's task nor by a loop item
+    /// (those from neuron outputs) update from this step's values (the caller then makes the new
+    /// states current).
+    fn update_remaining_filters(&mut self, model: &Model, at: StepAt) -> Result<(), SimError> {
+        for &ci in &self.serial_updates {
+            let c = &model.connections[ci];
+            let a = c.filter_a.expect("a filtered connection");
+            let cs = &mut self.conns[ci];
+            compute_value(
+                model,
+                ci,
+                |e| &self.ens[e],
+                &self.node_out,
+                &self.conn_dec[ci],
+                cs,
+            )
+            .map_err(|p| at.bad(&c.name, p))?;
             lowpass_update(a, &self.filt[ci], &cs.value, &mut self.filt_next[ci]);
         }
-        std::mem::swap(&mut self.filt, &mut self.filt_next);
+        Ok(())
+    }
 
-        // 4. probes
+    /// Step 4: probes record (a filtered probe records its state before its own update, like
+    /// Nengo).
+    fn record_probes(&mut self, model: &Model, at: StepAt) {
+        let (step, t) = (at.step, at.time_s);
         for (pi, p) in model.probes.iter().enumerate() {
             let ps = &mut self.probes[pi];
             match &p.source {
@@ -183,7 +233,7 @@ impl Simulator {
                 }
                 ProbeSource::Signal(s) => {
                     read_signal(
-                        &model,
+                        model,
                         s,
                         p.slice.clone(),
                         |e| &self.ens[e],
@@ -229,8 +279,10 @@ impl Simulator {
                 }
             }
         }
+    }
 
-        // counters
+    /// The work counters of this step.
+    fn count_work(&mut self, model: &Model) {
         self.counters.steps += 1;
         for (i, (e, st)) in model.ensembles.iter().zip(&self.ens).enumerate() {
             self.counters.neuron_updates += e.n_neurons as u64;
@@ -238,7 +290,6 @@ impl Simulator {
             self.counters.spikes += s;
             self.counters.synaptic_events += s * self.fanout[i];
         }
-        Ok(())
     }
 }
 

@@ -119,6 +119,9 @@ impl LifStep {
     ///
     /// # Safety
     /// The CPU has AVX2, FMA and POPCNT.
+    ///
+    /// (One function, ~180 lines, on purpose: it is the hot loop, with its vector constants in
+    /// registers across the block loop; split into calls it would reload them per block.)
     #[target_feature(enable = "avx2,fma,popcnt")]
     unsafe fn run_avx2_in<S: Currents, const PACKED: bool>(
         &self,

@@ -1,0 +1,152 @@
+//! Checks and small conversions shared by the build's parts: errors naming the object,
+//! slices, synapse coefficients, transform shapes, endpoint sizes.
+
+use crate::error::BuildError;
+use crate::network::*;
+use std::ops::Range;
+
+pub(crate) fn invalid(
+    object: &str,
+    field: &str,
+    value: impl std::fmt::Display,
+    allowed: &str,
+) -> BuildError {
+    BuildError::InvalidParameter {
+        object: object.to_string(),
+        field: field.to_string(),
+        value: value.to_string(),
+        allowed: allowed.to_string(),
+    }
+}
+
+pub(crate) fn resolve_slice(
+    object: &str,
+    slice: &Option<Range<usize>>,
+    size: usize,
+) -> Result<Range<usize>, BuildError> {
+    match slice {
+        None => Ok(0..size),
+        Some(r) if r.start <= r.end && r.end <= size => Ok(r.clone()),
+        Some(r) => Err(BuildError::SliceOutOfRange {
+            object: object.to_string(),
+            start: r.start,
+            end: r.end,
+            size,
+        }),
+    }
+}
+
+pub(crate) fn filter_coef(object: &str, s: &Synapse, dt: f64) -> Result<Option<f64>, BuildError> {
+    match s {
+        Synapse::None => Ok(None),
+        Synapse::Lowpass(tau) => {
+            if !(tau.is_finite() && *tau >= 0.0) {
+                return Err(invalid(object, "synapse tau", tau, "finite, >= 0 s"));
+            }
+            Ok(Some(if *tau == 0.0 { 0.0 } else { (-dt / tau).exp() }))
+        }
+    }
+}
+
+/// Checks a function output: right length, finite.
+pub(crate) fn check_output(y: &[f64], expected: usize) -> Result<(), String> {
+    if y.len() != expected {
+        return Err(format!("returned {} values, expected {expected}", y.len()));
+    }
+    if let Some((i, v)) = y.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(format!("returned non-finite value {v} at index {i}"));
+    }
+    Ok(())
+}
+
+pub(crate) fn transform_shape(
+    object: &str,
+    t: &Transform,
+    fsize: usize,
+) -> Result<usize, BuildError> {
+    match t {
+        Transform::Identity => Ok(fsize),
+        Transform::Scalar(s) => {
+            if !s.is_finite() {
+                return Err(invalid(object, "transform", s, "finite"));
+            }
+            Ok(fsize)
+        }
+        Transform::Dense { rows, cols, data } => {
+            if data.len() != rows * cols {
+                return Err(BuildError::DimensionMismatch {
+                    object: object.to_string(),
+                    what: "dense transform entries (rows x cols)".into(),
+                    expected: rows * cols,
+                    got: data.len(),
+                });
+            }
+            if *cols != fsize {
+                return Err(BuildError::DimensionMismatch {
+                    object: object.to_string(),
+                    what: "transform columns vs function output size".into(),
+                    expected: fsize,
+                    got: *cols,
+                });
+            }
+            if let Some(v) = data.iter().find(|v| !v.is_finite()) {
+                return Err(invalid(object, "transform entry", v, "finite"));
+            }
+            Ok(*rows)
+        }
+    }
+}
+
+/// Applies a transform to `x`, writing `out` (len = transform rows).
+pub fn apply_transform(t: &Transform, x: &[f64], out: &mut [f64]) {
+    match t {
+        Transform::Identity => out.copy_from_slice(x),
+        Transform::Scalar(s) => {
+            for (o, v) in out.iter_mut().zip(x) {
+                *o = s * v;
+            }
+        }
+        Transform::Dense { cols, data, .. } => {
+            for (o, row) in out.iter_mut().zip(data.chunks_exact((*cols).max(1))) {
+                *o = row.iter().zip(x).map(|(a, b)| a * b).sum();
+            }
+            if *cols == 0 {
+                out.fill(0.0);
+            }
+        }
+    }
+}
+
+/// Size of the vector an endpoint exposes, and its display name.
+pub(crate) fn endpoint_size(net: &Network, t: &Target) -> Result<usize, BuildError> {
+    match t {
+        Target::Ensemble(e) => {
+            net.ensembles
+                .get(e.0)
+                .map(|x| x.dimensions)
+                .ok_or(BuildError::UnknownHandle {
+                    kind: "ensemble",
+                    index: e.0,
+                })
+        }
+        Target::Neurons(e) => {
+            let x = net.ensembles.get(e.0).ok_or(BuildError::UnknownHandle {
+                kind: "ensemble",
+                index: e.0,
+            })?;
+            Ok(match x.neuron_type {
+                NeuronModel::Direct => 0,
+                NeuronModel::Neural(_) => x.n_neurons,
+            })
+        }
+        Target::Node(n) => {
+            net.nodes
+                .get(n.0)
+                .map(|x| x.size_out())
+                .ok_or(BuildError::UnknownHandle {
+                    kind: "node",
+                    index: n.0,
+                })
+        }
+    }
+}
