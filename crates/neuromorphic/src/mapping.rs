@@ -261,7 +261,10 @@ struct LBlock {
     is_ensemble: bool,
 }
 
-fn map_loihi(net: &Network, opts: &MapOptions) -> MappingReport {
+/// The blocks nengo-loihi's builder makes of `net` (unsplit): one per chip ensemble, one
+/// decode-neuron block per decoded chip → chip connection, one output block per chip → host
+/// connection and one per decoded probe, with their synapse rows and outgoing axons.
+fn loihi_blocks(net: &Network) -> Vec<LBlock> {
     let mut blocks: Vec<LBlock> = Vec::new();
     let mut ens_block = vec![usize::MAX; net.ensembles.len()];
     for (i, e) in net.ensembles.iter().enumerate() {
@@ -376,12 +379,20 @@ fn map_loihi(net: &Network, opts: &MapOptions) -> MappingReport {
             blocks[ens_block[i]].in_syn.push(d2);
         }
     }
+    blocks
+}
+
+/// Synapse memory (bits) of one of `pieces` equal pieces of block `b`.
+fn syn_bits(b: &LBlock, pieces: u64) -> u64 {
+    let per = b.comp.div_ceil(pieces) as usize;
+    b.in_syn.iter().map(|r| r * bits_per_axon(per)).sum()
+}
+
+/// The pieces each block is split into (`split_blocks`): enough for the compartment
+/// (or `block_shape`), out-axon and synapse-memory limits.
+fn loihi_pieces(blocks: &[LBlock], opts: &MapOptions) -> Vec<u64> {
     // pieces from the unsplit block (split_blocks)
-    let syn_bits = |b: &LBlock, pieces: u64| -> u64 {
-        let per = b.comp.div_ceil(pieces) as usize;
-        b.in_syn.iter().map(|r| r * bits_per_axon(per)).sum()
-    };
-    let pieces: Vec<u64> = blocks
+    blocks
         .iter()
         .map(|b| {
             let comp_lim = match (b.is_ensemble, opts.block_shape) {
@@ -400,7 +411,16 @@ fn map_loihi(net: &Network, opts: &MapOptions) -> MappingReport {
             }
             k
         })
-        .collect();
+        .collect()
+}
+
+/// One row per block (its pieces, per-core load and utilisation) and every per-core limit a
+/// piece breaks; also the largest utilisation of any core.
+fn loihi_core_rows(
+    blocks: &[LBlock],
+    pieces: &[u64],
+    opts: &MapOptions,
+) -> (Vec<CoreRow>, Vec<Violation>, f64) {
     let mut rows = Vec::new();
     let mut violations = Vec::new();
     let mut max_u: f64 = 0.0;
@@ -455,6 +475,13 @@ fn map_loihi(net: &Network, opts: &MapOptions) -> MappingReport {
         max_u = max_u.max(row.max_utilisation());
         rows.push(row);
     }
+    (rows, violations, max_u)
+}
+
+fn map_loihi(net: &Network, opts: &MapOptions) -> MappingReport {
+    let blocks = loihi_blocks(net);
+    let pieces = loihi_pieces(&blocks, opts);
+    let (rows, mut violations, max_u) = loihi_core_rows(&blocks, &pieces, opts);
     let cores: usize = pieces.iter().map(|k| *k as usize).sum();
     let chips = cores.div_ceil(LOIHI_CORES_PER_CHIP).max(1);
     let boards = chips.div_ceil(opts.loihi_chips_per_board).max(1);
