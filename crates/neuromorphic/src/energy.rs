@@ -1,7 +1,7 @@
 //! Energy estimates: event counts of a run × published per-event energies — a *model*, not a
-//! measurement (nengo-loihi 1.1 has no energy probes, note B.4) — and the CPU's package energy
-//! from RAPL (`/sys/class/powercap`) when the machine exposes it, otherwise reported as
-//! unavailable.
+//! measurement (nengo-loihi 1.1 has no energy probes, `docs/semantics.md` §11) — and the CPU's
+//! package energy from RAPL (`/sys/class/powercap`) when the machine exposes it, otherwise reported
+//! as unavailable.
 
 use crate::counters::RunCounters;
 use serde::{Deserialize, Serialize};

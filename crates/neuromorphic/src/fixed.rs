@@ -1,6 +1,6 @@
 //! S16.15 fixed point (`accum` of the SpiNNaker C kernels, `rig.type_casts.float_to_fix(True,
 //! 32, 15)`): 32-bit signed, 15 fractional bits; products in 64 bits rescaled by 2^−15
-//! (reference note C).
+//! (`docs/semantics.md` §12).
 
 /// A signed 16.15 fixed-point number (raw value / 2^15).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Default, Hash)]

@@ -1,9 +1,9 @@
-//! The host/chip split shared by both backends (reference note B.2 `HostChipSplit`, C "Nodes
-//! run on the host"): nodes and Direct ensembles stay on the host and run on a `nef::Simulator`
-//! (so host maths keeps Nengo's semantics), neural ensembles go on the chip. A connection from
-//! the host to the chip ends in a passthrough "send" node whose value the chip model encodes; a
-//! connection from the chip to the host starts at an `External` "receive" node the chip model
-//! feeds one step later.
+//! The host/chip split shared by both backends (`docs/semantics.md` §9 `HostChipSplit`, §12
+//! "Nodes run on the host"): nodes and Direct ensembles stay on the host and run on a
+//! `nef::Simulator` (so host maths keeps Nengo's semantics), neural ensembles go on the chip. A
+//! connection from the host to the chip ends in a passthrough "send" node whose value the chip
+//! model encodes; a connection from the chip to the host starts at an `External` "receive" node the
+//! chip model feeds one step later.
 
 use crate::error::NeuroError;
 use nef::{

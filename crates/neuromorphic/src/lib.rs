@@ -1,8 +1,8 @@
 //! # neuromorphic — Loihi and SpiNNaker backends for `nef` networks
 //!
 //! The same network description (`nef::Network`) runs on models of the two chips of the paper
-//! (§2.5, §3.3), each as faithful as its own Nengo backend (`shared/reference/nengo_semantics.md`
-//! B and C):
+//! (§2.5, §3.3), each as faithful as its own Nengo backend (`docs/semantics.md`
+//! §8–§12):
 //! - [`loihi`]: nengo-loihi 1.1 — LoihiLIF decoders, 12-bit decays, integer compartments,
 //!   8-bit weights with per-synapse exponents, on/off decode neurons, host/chip split, the
 //!   integer emulator (`target="sim"`);

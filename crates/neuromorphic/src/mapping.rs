@@ -1,25 +1,25 @@
 //! Mapping a network onto chips: how many cores, chips and boards it needs under each chip's
 //! real limits, with per-core utilisation, and which ensemble breaks which limit by how much.
 //!
-//! **Loihi** (reference note B.3, nengo-loihi 1.1 `block.py`, `split_blocks.py`, `validate.py`,
-//! `hardware/allocators.py`): blocks as the Loihi builder makes them (one per ensemble, one
-//! decode-neuron block of 20·d compartments per decoded chip → chip connection, one non-spiking
-//! 2·d block per chip → host connection and per decoded probe); each block split into
-//! `max(⌈comp/1024⌉ (or ⌈comp/block_shape⌉), ⌈out_axons/4096⌉, ⌈syn_bits/2^20⌉)` equal pieces,
-//! then every piece validated (≤ 1024 compartments, ≤ 4096 in-axons, ≤ 4096 out-axons counted
-//! after the targets are split, ≤ 1 Mbit synapse memory), one piece per core, 128 cores per
-//! chip, `chips_per_board` chips per board.
+//! **Loihi** (`docs/semantics.md` §10, nengo-loihi 1.1 `block.py`, `split_blocks.py`,
+//! `validate.py`, `hardware/allocators.py`): blocks as the Loihi builder makes them (one per
+//! ensemble, one decode-neuron block of 20·d compartments per decoded chip → chip connection,
+//! one non-spiking 2·d block per chip → host connection and per decoded probe); each block split
+//! into `max(⌈comp/1024⌉ (or ⌈comp/block_shape⌉), ⌈out_axons/4096⌉, ⌈syn_bits/2^20⌉)` equal
+//! pieces, then every piece validated (≤ 1024 compartments, ≤ 4096 in-axons, ≤ 4096 out-axons
+//! counted after the targets are split, ≤ 1 Mbit synapse memory), one piece per core, 128 cores
+//! per chip, `chips_per_board` chips per board.
 //!
-//! **SpiNNaker** (note C, nengo_spinnaker 0.4 partitioning): each ensemble is split into the
-//! fewest cores whose share of neurons fits 90 % of the 64 KiB DTCM and 80 % of the
-//! `200 MHz × dt` cycle budget, with the cost model
+//! **SpiNNaker** (`docs/semantics.md` §12, nengo_spinnaker 0.4 partitioning): each ensemble is
+//! split into the fewest cores whose share of neurons fits 90 % of the 64 KiB DTCM and 80 % of
+//! the `200 MHz × dt` cycle budget, with the cost model
 //! `DTCM = 4·(n·(D_in + D_out + 3) + D_out + 5·D_in + n/2 + n_cluster·D_out)` bytes and
 //! `cycles = 40·D_in + 131 + (10·D_in + 59)·n + (3·n_cluster + 234)·D_out`; one cluster
 //! (≤ 16 cores) per ensemble on one chip, 16 application cores per chip, 4 chips on a SpiNN-3
 //! board; one value-source core per function-of-time node feeding the board, one host-I/O core
-//! when host nodes exchange values. (The note prints the DTCM term as `n·(D_in + 3)`; its own
-//! example — ~950 neurons per core for D_in = 4, D_out = 8 — needs the decoder term
-//! `n·D_out` too, so we include it.)
+//! when host nodes exchange values. (The source reading prints the DTCM term as
+//! `n·(D_in + 3)`; its own example — ~950 neurons per core for D_in = 4, D_out = 8 — needs the
+//! decoder term `n·D_out` too, so we include it.)
 
 use crate::error::NeuroError;
 use crate::host::{conn_size_out, endpoint_on_chip};

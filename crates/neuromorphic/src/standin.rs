@@ -1,6 +1,6 @@
-//! A stand-in for the paper's spiking CPG with its topology (SPEC §1, "The spiking network"),
-//! used by the mapping report, the benchmarks and the backend tests while the `cpg` crate's
-//! spiking network is written: 16 oscillator ensembles and 22 coupling ensembles, all 4-D.
+//! A stand-in for the paper's spiking CPG with its topology (`docs/cpg.md` §6),
+//! used by the mapping report, the benchmarks and the backend tests, which need a load of that
+//! shape without depending on `cpg`: 16 oscillator ensembles and 22 coupling ensembles, all 4-D.
 //! The oscillator dynamics are a Hopf oscillator (radius 0.5, 0.8 Hz) decoded the NEF way
 //! (`x + τ·f(x)` on a Lowpass(τ) recurrent connection); the coupling ensembles decode a
 //! cross-product term into dimension 3 of both oscillators. It is a load with the right shape,
@@ -10,7 +10,8 @@ use nef::*;
 
 /// A paper-size CPG stand-in with the CPG's topology: 16 oscillator ensembles (4-D, recurrent)
 /// and 22 coupling ensembles (4-D) fed by their two oscillators and decoding into both, two
-/// drive values (one 2-D node, left/right), probes on the oscillators. `tau` is the recurrent synapse (s).
+/// drive values (one 2-D node, left/right), probes on the oscillators. `tau` is the recurrent
+/// synapse (s).
 pub fn cpg_standin(n: usize, tau: f64, probes: bool) -> (Network, Vec<ProbeId>) {
     let mut net = Network::new();
     let drive =

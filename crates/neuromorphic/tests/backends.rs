@@ -90,7 +90,8 @@ fn decoded_channel_and_host_output_agree_with_cpu() {
 
 #[test]
 fn weight_exponent_limit_matches_nengo_loihi() {
-    // note B.1: a 2000-neuron pre with transform 0.5 and τ = 0.1 s fails; τ = 0.02 s builds
+    // docs/semantics.md §8: a 2000-neuron pre with transform 0.5 and τ = 0.1 s fails; τ = 0.02 s
+    // builds
     for (tau, ok) in [(0.1, false), (0.02, true)] {
         let py = oracle(
             json!({"cmd": "recurrent_build", "n": 2000, "d": 4, "tau": tau,

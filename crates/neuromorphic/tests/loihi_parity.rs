@@ -288,7 +288,7 @@ fn decoded_channel_output_is_statistically_close() {
     let ours: f64 = tail.clone().map(|i| r.decoded.row(i)[0]).sum::<f64>() / 400.0;
     let py: f64 = tail.map(|i| theirs[i][0]).sum::<f64>() / 400.0;
     // same spikes, different probe decoders (each side solves its own): steady means close,
-    // both near the input 0.5 (note B.2 measured 0.486 / 0.476 on Loihi)
+    // both near the input 0.5 (docs/semantics.md §9 measured 0.486 / 0.476 on Loihi)
     assert!((ours - py).abs() < 0.03, "ours {ours}, nengo-loihi {py}");
     assert!(
         (ours - 0.5).abs() < 0.1 && (py - 0.5).abs() < 0.1,

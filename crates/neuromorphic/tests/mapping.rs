@@ -1,5 +1,5 @@
-//! Mapping against the reference note's measured nengo-loihi mapping (B.3) and nengo_spinnaker's
-//! cost model (C).
+//! Mapping against the measured nengo-loihi mapping (`docs/semantics.md` §10) and
+//! nengo_spinnaker's cost model (§12).
 
 use nef::*;
 use neuromorphic::mapping::{
@@ -7,8 +7,9 @@ use neuromorphic::mapping::{
 };
 use neuromorphic::NeuroError;
 
-/// The A.7 model: 40 × 2000 LIF × 4-D, a Node into ens 0, a chain ens_i → ens_{i+1}, a
-/// recurrent connection (τ = 0.1 s, transform 0.5) on each, a decoded probe per ensemble.
+/// The A.7 model (`docs/semantics.md` §7): 40 × 2000 LIF × 4-D, a Node into ens 0, a chain ens_i →
+/// ens_{i+1}, a recurrent connection (τ = 0.1 s, transform 0.5) on each, a decoded probe per
+/// ensemble.
 fn a7_model(n: usize) -> Network {
     let mut net = Network::new();
     let u = net.add_node(Node::constant(vec![0.1; 4]));
@@ -32,7 +33,8 @@ fn a7_model(n: usize) -> Network {
 
 #[test]
 fn a7_model_fails_default_splitting_on_out_axons_like_nengo_loihi() {
-    // note B.3: each pre neuron needs 5 out-axons (2 + 2 decode halves + 1 probe) → 5000 > 4096
+    // docs/semantics.md §10: each pre neuron needs 5 out-axons (2 + 2 decode halves + 1 probe) →
+    // 5000 > 4096
     let r = map(&a7_model(2000), Target::Loihi, &MapOptions::default()).unwrap();
     assert!(!r.fits);
     let v = r
@@ -53,8 +55,8 @@ fn a7_model_fails_default_splitting_on_out_axons_like_nengo_loihi() {
 
 #[test]
 fn a7_model_with_block_shape_500_matches_measured_mapping() {
-    // note B.3: 358 blocks = 160 ensemble cores + 158 decode cores + 40 probe blocks, ≥ 3 chips;
-    // worst case 49 % compartments, 49 % in-axons, 61 % out-axons, 73 % synapse memory
+    // docs/semantics.md §10: 358 blocks = 160 ensemble cores + 158 decode cores + 40 probe blocks,
+    // ≥ 3 chips; worst case 49 % compartments, 49 % in-axons, 61 % out-axons, 73 % synapse memory
     let opts = MapOptions {
         block_shape: Some(500),
         boards_available: 2,
@@ -94,7 +96,7 @@ fn a7_model_with_block_shape_500_matches_measured_mapping() {
 
 #[test]
 fn spinnaker_partitioning_follows_the_cost_model() {
-    // D_in = 4, D_out = 8: ~950 neurons per core from DTCM (note C)
+    // D_in = 4, D_out = 8: ~950 neurons per core from DTCM (`docs/semantics.md` §12)
     let max_n = (1..3000u64)
         .take_while(|&n| spinnaker_dtcm_bytes(n, 4, 8, 1) as f64 <= 0.9 * 65536.0)
         .last()

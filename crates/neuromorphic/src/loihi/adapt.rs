@@ -1,5 +1,5 @@
-//! The network as nengo-loihi builds it (note B.1): LIF ensembles become [`LoihiLif`] (decoders
-//! on Loihi's aliased rates), intercepts are clipped, initial voltages are zero.
+//! The network as nengo-loihi builds it (`docs/semantics.md` §8): LIF ensembles become [`LoihiLif`]
+//! (decoders on Loihi's aliased rates), intercepts are clipped, initial voltages are zero.
 
 use super::model::LoihiOptions;
 use super::neuron::LoihiLif;

@@ -1,5 +1,5 @@
-//! The chip build (note B.2): blocks of compartments as nengo-loihi 1.1 lays them out (ensemble
-//! blocks, Preset10 decode neurons, non-spiking readout blocks, shared encoder synapses,
+//! The chip build (`docs/semantics.md` §9): blocks of compartments as nengo-loihi 1.1 lays them out
+//! (ensemble blocks, Preset10 decode neurons, non-spiking readout blocks, shared encoder synapses,
 //! larger-τ-wins input filters), then every block and synapse discretised.
 
 use super::discretize::*;
@@ -12,9 +12,9 @@ use crate::host::{self, HostPart};
 use nef::builder::Source;
 use nef::{Model, Network, ProbeAttr, Synapse, Target};
 
-/// Preset10DecodeNeurons (note B.2): 10 on/off pairs, intercepts linspace(−1.171, 0.484),
-/// max rates linspace(171.186, 74.620) Hz, LoihiSpikingRectifiedLinear. Returns (gains, biases,
-/// scale) for time step `dt` (s).
+/// Preset10DecodeNeurons (`docs/semantics.md` §9): 10 on/off pairs, intercepts linspace(−1.171,
+/// 0.484), max rates linspace(171.186, 74.620) Hz, LoihiSpikingRectifiedLinear. Returns (gains,
+/// biases, scale) for time step `dt` (s).
 pub fn preset10_decode_neurons(dt: f64) -> (Vec<f64>, Vec<f64>, f64) {
     let p = 10;
     // np.linspace: start + k·((stop − start)/(num − 1)), last element exactly stop

@@ -1,5 +1,5 @@
-//! nengo-loihi 1.1's discretisation (`builder/discretize.py`, reference note B.1): 12-bit decays,
-//! voltage/bias/weight scales, threshold and bias mantissa/exponent, 8-bit weights with a
+//! nengo-loihi 1.1's discretisation (`builder/discretize.py`, `docs/semantics.md` §8): 12-bit
+//! decays, voltage/bias/weight scales, threshold and bias mantissa/exponent, 8-bit weights with a
 //! per-synapse exponent. Float inputs are `f32` where nengo-loihi stores them as float32, and every
 //! `np.round` is round-half-to-even, so the integers are identical to nengo-loihi's.
 
@@ -326,7 +326,7 @@ mod tests {
 
     #[test]
     fn decays_match_reference_note() {
-        // note B.1: τ_rc 20 ms → D_v 200; τ_s 5 ms → 741; 10 ms → 389; 0 → 4094
+        // docs/semantics.md §8: τ_rc 20 ms → D_v 200; τ_s 5 ms → 741; 10 ms → 389; 0 → 4094
         assert_eq!(decay_v_int(decay_v_float(0.02, 0.001)), 200);
         assert_eq!(decay_u_int(decay_u_float(0.005, 0.001)), 741);
         assert_eq!(decay_u_int(decay_u_float(0.01, 0.001)), 389);
@@ -349,7 +349,7 @@ mod tests {
 
     #[test]
     fn bits_per_axon_of_80_weights_is_768() {
-        // note B.3: an 80-neuron decode block costs 768 bits per pre axon
+        // docs/semantics.md §10: an 80-neuron decode block costs 768 bits per pre axon
         assert_eq!(bits_per_axon(80), 768);
         assert_eq!(bits_per_axon(64), 576);
     }

@@ -1,6 +1,6 @@
 //! The integer emulator of a built [`LoihiModel`] (nengo-loihi's `EmulatorInterface.step`,
-//! note B): host on/off input neurons, event-driven spike delivery into the synaptic
-//! accumulators q, and one pass of the integer compartment update per block.
+//! `docs/semantics.md` §8–§9): host on/off input neurons, event-driven spike delivery into the
+//! synaptic accumulators q, and one pass of the integer compartment update per block.
 
 use super::discretize::{decay_int, overflow_signed, Q_BITS, U_BITS};
 use super::model::{LoihiModel, Readout};

@@ -1,7 +1,8 @@
 //! The Loihi backend: builds a `nef` network the way nengo-loihi 1.1 does and runs it on an
-//! integer emulator with the semantics of nengo-loihi's `target="sim"` (reference note B).
+//! integer emulator with the semantics of nengo-loihi's `target="sim"` (`docs/semantics.md`
+//! §8–§11).
 //!
-//! Build (note B.1–B.2):
+//! Build (`docs/semantics.md` §8–§9):
 //! - the network is adapted: every `LIF` ensemble becomes [`LoihiLif`] (so `nef::build` solves
 //!   decoders on Loihi's aliased rates), intercept distributions are clipped at 0.95 and initial
 //!   voltages are zero;

@@ -1,4 +1,4 @@
-//! `LoihiLIF` (nengo-loihi 1.1 `neurons.py`, reference note B.1): the LIF model with Loihi's
+//! `LoihiLIF` (nengo-loihi 1.1 `neurons.py`, `docs/semantics.md` §8): the LIF model with Loihi's
 //! discretised time constants and integer-step firing periods, as a [`nef::NeuronType`] so that
 //! `nef::build` solves decoders on the Loihi rate curve (`loihi_rates`).
 
@@ -151,7 +151,7 @@ mod tests {
 
     #[test]
     fn rate_table_of_reference_note() {
-        // note B.1 table: J → LoihiLIF rate (Hz)
+        // docs/semantics.md §8 table: J → LoihiLIF rate (Hz)
         let n = LoihiLif::new(0.02, 0.002, 1.0, 0.001);
         for (j, want) in [
             (1.01, 10.53),

@@ -1,7 +1,7 @@
-//! The board built from a network as nengo_spinnaker builds it (note C): every neural
-//! ensemble in S16.15 (encoders with gain and 1/radius folded, biases, LIF constants), one
-//! stream per connection touching the board (decoders ÷ dt, or a host value) with its
-//! receiver's filter, and the board's probes.
+//! The board built from a network as nengo_spinnaker builds it (`docs/semantics.md` §12): every
+//! neural ensemble in S16.15 (encoders with gain and 1/radius folded, biases, LIF constants), one
+//! stream per connection touching the board (decoders ÷ dt, or a host value) with its receiver's
+//! filter, and the board's probes.
 
 use super::emulator::{EnsFix, Origin, Receiver, SpProbe, SpinnakerBoard, Stream};
 use super::neuron::LifFix;

@@ -1,7 +1,7 @@
-//! The S16.15 board model of nengo_spinnaker 0.4 (note C): per step, each ensemble's input is
-//! the sum of its receivers' filtered values, its neurons take one fixed-point LIF step, and
-//! every stream (decoded spikes, or a host value) is sent as packets and filtered at its
-//! receiver for the next step.
+//! The S16.15 board model of nengo_spinnaker 0.4 (`docs/semantics.md` §12): per step, each
+//! ensemble's input is the sum of its receivers' filtered values, its neurons take one fixed-point
+//! LIF step, and every stream (decoded spikes, or a host value) is sent as packets and filtered at
+//! its receiver for the next step.
 
 use super::neuron::{lif_step, LifFix};
 use crate::counters::RunCounters;

@@ -1,5 +1,5 @@
 //! The SpiNNaker backend: a `nef` network run as nengo_spinnaker 0.4 runs it on SpiNNaker 1
-//! (reference note C).
+//! (`docs/semantics.md` §12).
 //!
 //! - Every neural ensemble's encoders (gain and 1/radius folded), biases, decoders (÷ dt),
 //!   voltages and filter coefficients are S16.15 ([`S1615`]).

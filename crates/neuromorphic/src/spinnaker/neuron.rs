@@ -1,9 +1,10 @@
-//! nengo_spinnaker's fixed-point LIF neuron (note C): parameters in S16.15 and one step.
+//! nengo_spinnaker's fixed-point LIF neuron (`docs/semantics.md` §12): parameters in S16.15 and one
+//! step.
 
 use crate::fixed::S1615;
 use std::ops::{Add, Mul, Sub};
 
-/// Fixed-point LIF parameters of one ensemble (note C).
+/// Fixed-point LIF parameters of one ensemble (`docs/semantics.md` §12).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LifFix {
     /// `k = (1 − e^{−dt/τ_rc})·(1 − 2^{−11})`.
