@@ -582,226 +582,37 @@ impl Scenario {
     }
 
     /// Check every range; the error names the file, the key path and the allowed range.
+    /// Sections are checked in file order; the first bad key is reported.
     pub fn validate(&self, file: &str) -> Result<(), ScenarioError> {
-        let err = |key: &str, value: String, allowed: &str| ScenarioError::OutOfRange {
-            file: file.to_string(),
-            key: key.to_string(),
-            value,
-            allowed: allowed.to_string(),
-        };
-        let range = |key: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && v >= lo && v <= hi {
-                Ok(())
-            } else {
-                Err(err(
-                    key,
-                    v.to_string(),
-                    &format!("a number in [{lo}, {hi}]"),
-                ))
-            }
-        };
-        let count = |key: &str, v: usize, lo: usize, hi: usize| {
-            if (lo..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(err(
-                    key,
-                    v.to_string(),
-                    &format!("an integer in [{lo}, {hi}]"),
-                ))
-            }
-        };
-        range("dt_s", self.dt_s, 1e-4, 0.01)?;
-        range("duration_s", self.duration_s, self.dt_s * 10.0, 3600.0).map_err(|_| {
-            err(
-                "duration_s",
-                self.duration_s.to_string(),
-                "a number in [10·dt_s, 3600] s",
-            )
-        })?;
-        // [cpg]: cpg.neurons_per_ensemble and cpg.params, both checked by CpgParams::validate.
-        let params = self.cpg_params(file)?;
-        range("cpg.initial_radius", self.cpg.initial_radius, 1e-6, 10.0)?;
-        range("drive.left", self.drive.left, 0.0, 10.0)?;
-        range("drive.right", self.drive.right, 0.0, 10.0)?;
-        let mut last = 0.0;
-        for (i, c) in self.drive.schedule.iter().enumerate() {
-            let k = |f: &str| format!("drive.schedule[{i}].{f}");
-            if !(c.t_s.is_finite() && c.t_s > last && c.t_s <= self.duration_s) {
-                return Err(err(
-                    &k("t_s"),
-                    c.t_s.to_string(),
-                    &format!(
-                        "a time in ({last}, duration_s = {}] s, increasing",
-                        self.duration_s
-                    ),
-                ));
-            }
-            last = c.t_s;
-            range(&k("left"), c.left, 0.0, 10.0)?;
-            range(&k("right"), c.right, 0.0, 10.0)?;
-        }
-        let n_osc = params.n_oscillators();
-        for (i, p) in self.perturbation.iter().enumerate() {
-            let k = |f: &str| format!("perturbation[{i}].{f}");
-            count(&k("oscillator"), p.oscillator, 0, n_osc - 1)?;
-            range(&k("start_s"), p.start_s, 0.0, self.duration_s)?;
-            range(&k("end_s"), p.end_s, p.start_s, self.duration_s).map_err(|_| {
-                err(
-                    &k("end_s"),
-                    p.end_s.to_string(),
-                    "a time in [start_s, duration_s] s",
+        let c = Checks { file };
+        c.range("dt_s", self.dt_s, 1e-4, 0.01)?;
+        c.range("duration_s", self.duration_s, self.dt_s * 10.0, 3600.0)
+            .map_err(|_| {
+                c.err(
+                    "duration_s",
+                    self.duration_s.to_string(),
+                    "a number in [10·dt_s, 3600] s",
                 )
             })?;
-            for (j, v) in p.value.iter().enumerate() {
-                range(&format!("perturbation[{i}].value[{j}]"), *v, -100.0, 100.0)?;
-            }
-        }
+        // [cpg]: cpg.neurons_per_ensemble and cpg.params, both checked by CpgParams::validate.
+        let params = self.cpg_params(file)?;
+        c.range("cpg.initial_radius", self.cpg.initial_radius, 1e-6, 10.0)?;
+        self.check_drive(&c)?;
+        let n_osc = params.n_oscillators();
+        self.check_perturbations(&c, n_osc)?;
         if params.n_joints() != swim::RobotModel::published().n_joints() && self.body.enabled {
-            return Err(err(
+            return Err(c.err(
                 "cpg.params.n_segments",
                 params.n_segments.to_string(),
                 "8 (one oscillator pair per joint of the 8-joint robot) when body.enabled = true",
             ));
         }
-        count(
-            "body.solver_iterations",
-            self.body.solver_iterations,
-            1,
-            1000,
-        )?;
-        range(
-            "body.initial_heading_deg",
-            self.body.initial_heading_deg,
-            -3600.0,
-            3600.0,
-        )?;
-        for (j, v) in self.body.initial_position_m.iter().enumerate() {
-            range(&format!("body.initial_position_m[{j}]"), *v, -1e3, 1e3)?;
-        }
-        for (j, v) in self.water.current_mps.iter().enumerate() {
-            range(&format!("water.current_mps[{j}]"), *v, -5.0, 5.0)?;
-        }
-        for (i, z) in self.water.zones.iter().enumerate() {
-            for d in 0..2 {
-                range(
-                    &format!("water.zones[{i}].min_m[{d}]"),
-                    z.min_m[d],
-                    -1e3,
-                    1e3,
-                )?;
-                range(
-                    &format!("water.zones[{i}].max_m[{d}]"),
-                    z.max_m[d],
-                    -1e3,
-                    1e3,
-                )?;
-                if z.max_m[d] <= z.min_m[d] {
-                    return Err(err(
-                        &format!("water.zones[{i}].max_m[{d}]"),
-                        z.max_m[d].to_string(),
-                        &format!("a number > water.zones[{i}].min_m[{d}] = {}", z.min_m[d]),
-                    ));
-                }
-                range(
-                    &format!("water.zones[{i}].velocity_mps[{d}]"),
-                    z.velocity_mps[d],
-                    -5.0,
-                    5.0,
-                )?;
-            }
-        }
-        range("control.cf_per_rad", self.control.cf_per_rad, 0.0, 1000.0)?;
-        range(
-            "control.target_heading_deg",
-            self.control.target_heading_deg,
-            -3600.0,
-            3600.0,
-        )?;
-        range("control.window_s", self.control.window_s, self.dt_s, 60.0)?;
-        range(
-            "control.start_s",
-            self.control.start_s,
-            0.0,
-            self.duration_s,
-        )?;
-        if self.control.enabled && !self.body.enabled {
-            return Err(err(
-                "control.enabled",
-                "true".into(),
-                "false when body.enabled = false (the controller needs the body's heading)",
-            ));
-        }
-        if self.analysis.from_s >= 0.0 {
-            range(
-                "analysis.from_s",
-                self.analysis.from_s,
-                0.0,
-                self.duration_s - 10.0 * self.dt_s,
-            )?;
-        }
-        range(
-            "analysis.heading_from_s",
-            self.analysis.heading_from_s,
-            0.0,
-            3600.0,
-        )?;
-        range(
-            "analysis.phase_settle_s",
-            self.analysis.phase_settle_s,
-            0.0,
-            3600.0,
-        )?;
-        range(
-            "analysis.heading_window_s",
-            self.analysis.heading_window_s,
-            self.dt_s,
-            60.0,
-        )?;
-        range(
-            "output.sample_dt_s",
-            self.output.sample_dt_s,
-            self.dt_s,
-            1.0,
-        )?;
-        range("output.gif_fps", self.output.gif_fps, 1.0, 50.0)?;
-        range("output.gif_speed", self.output.gif_speed, 0.1, 100.0)?;
-        count(
-            "output.gif_width_px",
-            self.output.gif_width_px as usize,
-            160,
-            1920,
-        )?;
-        range(
-            "output.snapshot_interval_s",
-            self.output.snapshot_interval_s,
-            self.dt_s,
-            10.0,
-        )?;
-        count("output.snapshot_count", self.output.snapshot_count, 1, 32)?;
-        if self.output.snapshot_start_s >= 0.0 {
-            range(
-                "output.snapshot_start_s",
-                self.output.snapshot_start_s,
-                0.0,
-                self.duration_s,
-            )?;
-        }
-        count(
-            "output.raster_oscillator",
-            self.output.raster_oscillator,
-            0,
-            n_osc - 1,
-        )?;
-        count("output.raster_neurons", self.output.raster_neurons, 1, 1000)?;
-        range(
-            "output.raster_window_s",
-            self.output.raster_window_s,
-            self.dt_s,
-            3600.0,
-        )?;
+        self.check_body_and_water(&c)?;
+        self.check_control(&c)?;
+        self.check_analysis(&c)?;
+        self.check_output(&c, n_osc)?;
         for (i, n) in self.sweep.neurons_per_ensemble.iter().enumerate() {
-            count(
+            c.count(
                 &format!("sweep.neurons_per_ensemble[{i}]"),
                 *n,
                 1,
@@ -809,6 +620,230 @@ impl Scenario {
             )?;
         }
         Ok(())
+    }
+
+    /// `[drive]`: the initial drives and the schedule (increasing times within the run).
+    fn check_drive(&self, c: &Checks) -> Result<(), ScenarioError> {
+        c.range("drive.left", self.drive.left, 0.0, 10.0)?;
+        c.range("drive.right", self.drive.right, 0.0, 10.0)?;
+        let mut last = 0.0;
+        for (i, d) in self.drive.schedule.iter().enumerate() {
+            let k = |f: &str| format!("drive.schedule[{i}].{f}");
+            if !(d.t_s.is_finite() && d.t_s > last && d.t_s <= self.duration_s) {
+                return Err(c.err(
+                    &k("t_s"),
+                    d.t_s.to_string(),
+                    &format!(
+                        "a time in ({last}, duration_s = {}] s, increasing",
+                        self.duration_s
+                    ),
+                ));
+            }
+            last = d.t_s;
+            c.range(&k("left"), d.left, 0.0, 10.0)?;
+            c.range(&k("right"), d.right, 0.0, 10.0)?;
+        }
+        Ok(())
+    }
+
+    /// `[[perturbation]]`: oscillator index, window within the run, values.
+    fn check_perturbations(&self, c: &Checks, n_osc: usize) -> Result<(), ScenarioError> {
+        for (i, p) in self.perturbation.iter().enumerate() {
+            let k = |f: &str| format!("perturbation[{i}].{f}");
+            c.count(&k("oscillator"), p.oscillator, 0, n_osc - 1)?;
+            c.range(&k("start_s"), p.start_s, 0.0, self.duration_s)?;
+            c.range(&k("end_s"), p.end_s, p.start_s, self.duration_s)
+                .map_err(|_| {
+                    c.err(
+                        &k("end_s"),
+                        p.end_s.to_string(),
+                        "a time in [start_s, duration_s] s",
+                    )
+                })?;
+            for (j, v) in p.value.iter().enumerate() {
+                c.range(&format!("perturbation[{i}].value[{j}]"), *v, -100.0, 100.0)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// `[body]` and `[water]`: solver, initial pose, current, zones.
+    fn check_body_and_water(&self, c: &Checks) -> Result<(), ScenarioError> {
+        c.count(
+            "body.solver_iterations",
+            self.body.solver_iterations,
+            1,
+            1000,
+        )?;
+        c.range(
+            "body.initial_heading_deg",
+            self.body.initial_heading_deg,
+            -3600.0,
+            3600.0,
+        )?;
+        for (j, v) in self.body.initial_position_m.iter().enumerate() {
+            c.range(&format!("body.initial_position_m[{j}]"), *v, -1e3, 1e3)?;
+        }
+        for (j, v) in self.water.current_mps.iter().enumerate() {
+            c.range(&format!("water.current_mps[{j}]"), *v, -5.0, 5.0)?;
+        }
+        for (i, z) in self.water.zones.iter().enumerate() {
+            for d in 0..2 {
+                c.range(
+                    &format!("water.zones[{i}].min_m[{d}]"),
+                    z.min_m[d],
+                    -1e3,
+                    1e3,
+                )?;
+                c.range(
+                    &format!("water.zones[{i}].max_m[{d}]"),
+                    z.max_m[d],
+                    -1e3,
+                    1e3,
+                )?;
+                if z.max_m[d] <= z.min_m[d] {
+                    return Err(c.err(
+                        &format!("water.zones[{i}].max_m[{d}]"),
+                        z.max_m[d].to_string(),
+                        &format!("a number > water.zones[{i}].min_m[{d}] = {}", z.min_m[d]),
+                    ));
+                }
+                c.range(
+                    &format!("water.zones[{i}].velocity_mps[{d}]"),
+                    z.velocity_mps[d],
+                    -5.0,
+                    5.0,
+                )?;
+            }
+        }
+        Ok(())
+    }
+
+    /// `[control]`: gains, target, window, start; it needs the body.
+    fn check_control(&self, c: &Checks) -> Result<(), ScenarioError> {
+        c.range("control.cf_per_rad", self.control.cf_per_rad, 0.0, 1000.0)?;
+        c.range(
+            "control.target_heading_deg",
+            self.control.target_heading_deg,
+            -3600.0,
+            3600.0,
+        )?;
+        c.range("control.window_s", self.control.window_s, self.dt_s, 60.0)?;
+        c.range(
+            "control.start_s",
+            self.control.start_s,
+            0.0,
+            self.duration_s,
+        )?;
+        if self.control.enabled && !self.body.enabled {
+            return Err(c.err(
+                "control.enabled",
+                "true".into(),
+                "false when body.enabled = false (the controller needs the body's heading)",
+            ));
+        }
+        Ok(())
+    }
+
+    /// `[analysis]`: the windows of the headline numbers.
+    fn check_analysis(&self, c: &Checks) -> Result<(), ScenarioError> {
+        if self.analysis.from_s >= 0.0 {
+            c.range(
+                "analysis.from_s",
+                self.analysis.from_s,
+                0.0,
+                self.duration_s - 10.0 * self.dt_s,
+            )?;
+        }
+        c.range(
+            "analysis.heading_from_s",
+            self.analysis.heading_from_s,
+            0.0,
+            3600.0,
+        )?;
+        c.range(
+            "analysis.phase_settle_s",
+            self.analysis.phase_settle_s,
+            0.0,
+            3600.0,
+        )?;
+        c.range(
+            "analysis.heading_window_s",
+            self.analysis.heading_window_s,
+            self.dt_s,
+            60.0,
+        )
+    }
+
+    /// `[output]`: sampling, GIF, snapshots, raster.
+    fn check_output(&self, c: &Checks, n_osc: usize) -> Result<(), ScenarioError> {
+        let o = &self.output;
+        c.range("output.sample_dt_s", o.sample_dt_s, self.dt_s, 1.0)?;
+        c.range("output.gif_fps", o.gif_fps, 1.0, 50.0)?;
+        c.range("output.gif_speed", o.gif_speed, 0.1, 100.0)?;
+        c.count("output.gif_width_px", o.gif_width_px as usize, 160, 1920)?;
+        c.range(
+            "output.snapshot_interval_s",
+            o.snapshot_interval_s,
+            self.dt_s,
+            10.0,
+        )?;
+        c.count("output.snapshot_count", o.snapshot_count, 1, 32)?;
+        if o.snapshot_start_s >= 0.0 {
+            c.range(
+                "output.snapshot_start_s",
+                o.snapshot_start_s,
+                0.0,
+                self.duration_s,
+            )?;
+        }
+        c.count(
+            "output.raster_oscillator",
+            o.raster_oscillator,
+            0,
+            n_osc - 1,
+        )?;
+        c.count("output.raster_neurons", o.raster_neurons, 1, 1000)?;
+        c.range(
+            "output.raster_window_s",
+            o.raster_window_s,
+            self.dt_s,
+            3600.0,
+        )
+    }
+}
+
+/// Range checks of one scenario file; errors name the file, the key and the allowed range.
+struct Checks<'a> {
+    file: &'a str,
+}
+
+impl Checks<'_> {
+    fn err(&self, key: &str, value: String, allowed: &str) -> ScenarioError {
+        ScenarioError::OutOfRange {
+            file: self.file.to_string(),
+            key: key.to_string(),
+            value,
+            allowed: allowed.to_string(),
+        }
+    }
+
+    /// A finite number in [lo, hi].
+    fn range(&self, key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ScenarioError> {
+        if v.is_finite() && v >= lo && v <= hi {
+            Ok(())
+        } else {
+            Err(self.err(key, v.to_string(), &format!("a number in [{lo}, {hi}]")))
+        }
+    }
+
+    /// An integer in [lo, hi].
+    fn count(&self, key: &str, v: usize, lo: usize, hi: usize) -> Result<(), ScenarioError> {
+        if (lo..=hi).contains(&v) {
+            Ok(())
+        } else {
+            Err(self.err(key, v.to_string(), &format!("an integer in [{lo}, {hi}]")))
+        }
     }
 }
 
@@ -884,6 +919,28 @@ mod tests {
             e.contains("cpg.params.convergence") && e.contains("> 0"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn neurons_per_ensemble_errors_name_the_scenario_key() {
+        for n in ["0", "100001"] {
+            let e =
+                Scenario::from_toml_str("", "f.toml", &[format!("cpg.neurons_per_ensemble={n}")])
+                    .unwrap_err()
+                    .to_string();
+            assert_eq!(
+                e,
+                format!(
+                    "f.toml: key `cpg.neurons_per_ensemble` = {n} is out of range \
+                     (allowed: an integer in [1, 100000])"
+                )
+            );
+        }
+        // The scenario key wins over the params table, so this one is never used.
+        let s =
+            Scenario::from_toml_str("[cpg.params.network]\nneurons_per_ensemble = 0\n", "f", &[])
+                .unwrap();
+        assert_eq!(s.cpg_params("f").unwrap().network.neurons_per_ensemble, 300);
     }
 
     #[test]

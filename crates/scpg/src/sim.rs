@@ -22,7 +22,7 @@ use serde::{Serialize, Serializer};
 use std::fmt;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
-use swim::{Body, BodyConfig, InitialPose, Recording, RobotModel};
+use swim::{Body, BodyConfig, InitialPose, Recording, RobotModel, Sensors};
 use thiserror::Error;
 
 /// Errors that stop a run before it starts.
@@ -395,6 +395,9 @@ pub fn run(
 }
 
 /// [`run`], optionally without the scenario's perturbations (the unperturbed reference of I3).
+///
+/// Phases: build the brain and the body ([`build_run`]), then the loop ([`ClosedLoop`]) until
+/// the last step, the stop flag or an error, collecting spikes every 1000 steps.
 pub fn run_with(
     scn: &Scenario,
     file: &str,
@@ -403,15 +406,85 @@ pub fn run_with(
     progress: &mut dyn Progress,
 ) -> Result<RunOutcome, SimError> {
     let t_build = Instant::now();
+    let built = build_run(scn, file, with_perturbations, progress)?;
+    let build_s = t_build.elapsed().as_secs_f64();
+    let (neurons_total, backend) = (built.neurons_total, built.backend);
+    let n_steps = scn.n_steps();
+    let mut lp = ClosedLoop::new(scn, built, n_steps);
+
+    progress.begin("simulate", n_steps as u64);
+    let t_run = Instant::now();
+    let mut stop_reason = StopReason::Finished;
+    let mut steps = 0u64;
+    let report_every = 50usize;
+    let mut spikes = SpikeCollector::new(scn);
+    for k in 0..n_steps {
+        if stop.load(Ordering::Relaxed) {
+            stop_reason = StopReason::Interrupted;
+            break;
+        }
+        if let Err(reason) = lp.step(k) {
+            stop_reason = reason;
+            break;
+        }
+        steps += 1;
+        if (k + 1) % report_every == 0 {
+            progress.update(steps, Some(steps as f64 * scn.dt_s));
+        }
+        if (k + 1) % 1000 == 0 {
+            spikes.collect(lp.brain.as_mut(), steps);
+        }
+    }
+    spikes.collect(lp.brain.as_mut(), steps);
+    progress.update(steps, Some(steps as f64 * scn.dt_s));
+    progress.end();
+    let run_s = t_run.elapsed().as_secs_f64();
+    Ok(RunOutcome {
+        backend_report: lp.brain.backend_report(),
+        record: RunRecord {
+            dt_s: scn.dt_s,
+            trace: lp.trace,
+            scheduled: lp.scheduled,
+            body: lp.body_rec,
+            spikes: spikes.record,
+            params: lp.params,
+        },
+        build_s,
+        run_s,
+        steps,
+        neurons_total,
+        backend,
+        complete: steps as usize == n_steps,
+        stop_reason,
+    })
+}
+
+/// What [`build_run`] prepares: the parameters, the drive schedule, the brain and the body.
+struct BuiltRun {
+    params: CpgParams,
+    schedule: DriveSchedule,
+    brain: Box<dyn Brain>,
+    neurons_total: usize,
+    backend: CpgBackend,
+    model: RobotModel,
+    body: Option<Body>,
+}
+
+/// Build phase of a run: parameters and inputs of the scenario, the CPG, the body (if enabled).
+fn build_run(
+    scn: &Scenario,
+    file: &str,
+    with_perturbations: bool,
+    progress: &mut dyn Progress,
+) -> Result<BuiltRun, SimError> {
     let params = scn.cpg_params(file)?;
     let inputs = cpg_inputs(scn, with_perturbations)?;
     let schedule = inputs.drives.clone();
     // Decoder solves: one unit per ensemble, reported by the network build (spiking model).
     progress.begin("build", 1);
     let built = build_cpg(scn, &params, inputs, progress)?;
-    let mut brain = built.model;
     let model = RobotModel::published();
-    let mut body = if scn.body.enabled {
+    let body = if scn.body.enabled {
         let cfg = BodyConfig {
             dt_s: scn.dt_s,
             drag_enabled: scn.body.drag_enabled,
@@ -429,160 +502,177 @@ pub fn run_with(
     };
     progress.update(1, None);
     progress.end();
-    let build_s = t_build.elapsed().as_secs_f64();
+    Ok(BuiltRun {
+        params,
+        schedule,
+        brain: built.model,
+        neurons_total: built.neurons_total,
+        backend: built.backend,
+        model,
+        body,
+    })
+}
 
-    let n_steps = scn.n_steps();
-    let nj = params.n_joints();
-    let mut trace = Trace::new(scn.dt_s, params.n_oscillators(), nj, n_steps);
-    let mut scheduled = Vec::with_capacity(n_steps);
-    let shape_every = ((scn.output.sample_dt_s / scn.dt_s).round() as usize).max(1);
-    let mut body_rec = body.as_ref().map(|b| {
-        let mut swim_rec = Recording::new(&model, n_steps + 1);
-        swim_rec.record(b.sensors());
-        let s = b.sensors();
+/// The segments' [origin x, origin y, yaw] of one sensor reading.
+fn shape_of(s: &Sensors) -> Vec<[f64; 3]> {
+    s.segments
+        .iter()
+        .map(|g| [g.origin_m[0], g.origin_m[1], g.yaw_rad])
+        .collect()
+}
+
+impl BodyRecord {
+    /// The record of a body before its first step (the t = 0 sample), sized for `n_steps`.
+    fn start(model: &RobotModel, body: &Body, n_steps: usize) -> Self {
+        let nj = model.n_joints();
+        let s = body.sensors();
+        let mut swim = Recording::new(model, n_steps + 1);
+        swim.record(s);
+        let mut active_targets_rad = Vec::with_capacity((n_steps + 1) * nj);
+        active_targets_rad.extend_from_slice(&s.joint_targets_rad);
+        let mut averaged_yaw_rad = Vec::with_capacity(n_steps + 1);
+        averaged_yaw_rad.push(s.head_yaw_rad);
         BodyRecord {
-            swim: swim_rec,
-            active_targets_rad: {
-                let mut v = Vec::with_capacity((n_steps + 1) * nj);
-                v.extend_from_slice(&s.joint_targets_rad);
-                v
-            },
-            averaged_yaw_rad: {
-                let mut v = Vec::with_capacity(n_steps + 1);
-                v.push(s.head_yaw_rad);
-                v
-            },
+            swim,
+            active_targets_rad,
+            averaged_yaw_rad,
             model: model.clone(),
             shape_time_s: vec![0.0],
-            shape: vec![s
-                .segments
-                .iter()
-                .map(|g| [g.origin_m[0], g.origin_m[1], g.yaw_rad])
-                .collect()],
+            shape: vec![shape_of(s)],
         }
-    });
-    let mut ctl = HeadingController::new(
-        scn.control.cf_per_rad,
-        scn.control.target_heading_deg.to_radians(),
-        scn.control.window_s,
-        scn.dt_s,
-        scn.control.start_s,
-        &params.drive,
-    );
-    if let Some(b) = &body {
-        ctl.observe(b.sensors().head_yaw_rad);
+    }
+}
+
+/// The loop's state: brain, body, controller, and what they have recorded.
+struct ClosedLoop<'a> {
+    scn: &'a Scenario,
+    params: CpgParams,
+    schedule: DriveSchedule,
+    brain: Box<dyn Brain>,
+    body: Option<Body>,
+    ctl: HeadingController,
+    /// Record a shape sample every this many steps.
+    shape_every: usize,
+    trace: Trace,
+    scheduled: Vec<Drives>,
+    body_rec: Option<BodyRecord>,
+}
+
+impl<'a> ClosedLoop<'a> {
+    fn new(scn: &'a Scenario, built: BuiltRun, n_steps: usize) -> Self {
+        let params = built.params;
+        let trace = Trace::new(scn.dt_s, params.n_oscillators(), params.n_joints(), n_steps);
+        let body_rec = built
+            .body
+            .as_ref()
+            .map(|b| BodyRecord::start(&built.model, b, n_steps));
+        let mut ctl = HeadingController::new(
+            scn.control.cf_per_rad,
+            scn.control.target_heading_deg.to_radians(),
+            scn.control.window_s,
+            scn.dt_s,
+            scn.control.start_s,
+            &params.drive,
+        );
+        if let Some(b) = &built.body {
+            ctl.observe(b.sensors().head_yaw_rad);
+        }
+        ClosedLoop {
+            scn,
+            params,
+            schedule: built.schedule,
+            brain: built.brain,
+            body: built.body,
+            ctl,
+            shape_every: ((scn.output.sample_dt_s / scn.dt_s).round() as usize).max(1),
+            trace,
+            scheduled: Vec::with_capacity(n_steps),
+            body_rec,
+        }
     }
 
-    progress.begin("simulate", n_steps as u64);
-    let t_run = Instant::now();
-    let mut stop_reason = StopReason::Finished;
-    let mut steps = 0u64;
-    let report_every = 50usize;
-    let raster_n = scn.output.raster_neurons;
-    let mut spikes: Option<SpikeRecord> = None;
-    let collect = |brain: &mut dyn Brain, spikes: &mut Option<SpikeRecord>, first_step: u64| {
-        if let Some(steps) = brain.take_spike_steps() {
-            let rec = spikes.get_or_insert_with(|| SpikeRecord {
-                population: format!(
-                    "oscillator {} (first {raster_n} neurons)",
-                    scn.output.raster_oscillator
-                ),
-                times_s: vec![Vec::new(); raster_n],
-            });
-            for (j, row) in steps.iter().enumerate() {
-                let t = (first_step + j as u64 + 1) as f64 * scn.dt_s;
-                if let Some(pop) = row.first() {
-                    for &i in pop {
-                        if (i as usize) < raster_n {
-                            rec.times_s[i as usize].push(t);
-                        }
+    /// Step k (t = k·dt → t + dt), the module doc's steps 1–4; on an error nothing of the
+    /// step is recorded.
+    fn step(&mut self, k: usize) -> Result<(), StopReason> {
+        let scn = self.scn;
+        let t = k as f64 * scn.dt_s;
+        let failed = |part, e: &dyn std::fmt::Display| StopReason::Error {
+            part,
+            step: k as u64 + 1,
+            time_s: t,
+            message: e.to_string(),
+        };
+        let base = self.schedule.at(t);
+        let drives = self.ctl.command(base, t, scn.control.enabled);
+        let out = self
+            .brain
+            .step(drives)
+            .map_err(|e| failed(LoopPart::Cpg, &e))?;
+        if let (Some(b), Some(rec)) = (self.body.as_mut(), self.body_rec.as_mut()) {
+            let s = b
+                .step(&out.psi_rad)
+                .map_err(|e| failed(LoopPart::Body, &e))?;
+            self.ctl.observe(s.head_yaw_rad);
+            rec.swim.record(s);
+            rec.active_targets_rad
+                .extend_from_slice(&s.joint_targets_rad);
+            rec.averaged_yaw_rad.push(self.ctl.averaged_yaw_rad());
+            if (k + 1).is_multiple_of(self.shape_every) {
+                rec.shape_time_s.push(s.time_s);
+                rec.shape.push(shape_of(s));
+            }
+        }
+        self.trace.push(out, drives);
+        self.scheduled.push(base);
+        Ok(())
+    }
+}
+
+/// Collects the raster's spikes from the brain (the first `output.raster_neurons` neurons of
+/// `output.raster_oscillator`), a batch of steps at a time.
+struct SpikeCollector {
+    dt_s: f64,
+    oscillator: usize,
+    neurons: usize,
+    /// Steps already collected.
+    collected_to: u64,
+    record: Option<SpikeRecord>,
+}
+
+impl SpikeCollector {
+    fn new(scn: &Scenario) -> Self {
+        SpikeCollector {
+            dt_s: scn.dt_s,
+            oscillator: scn.output.raster_oscillator,
+            neurons: scn.output.raster_neurons,
+            collected_to: 0,
+            record: None,
+        }
+    }
+
+    /// Take the spikes of the steps since the last call (`steps` steps taken so far).
+    fn collect(&mut self, brain: &mut dyn Brain, steps: u64) {
+        let first_step = self.collected_to;
+        self.collected_to = steps;
+        let Some(batch) = brain.take_spike_steps() else {
+            return;
+        };
+        let (n, osc) = (self.neurons, self.oscillator);
+        let rec = self.record.get_or_insert_with(|| SpikeRecord {
+            population: format!("oscillator {osc} (first {n} neurons)"),
+            times_s: vec![Vec::new(); n],
+        });
+        for (j, row) in batch.iter().enumerate() {
+            let t = (first_step + j as u64 + 1) as f64 * self.dt_s;
+            if let Some(pop) = row.first() {
+                for &i in pop {
+                    if (i as usize) < n {
+                        rec.times_s[i as usize].push(t);
                     }
                 }
             }
         }
-    };
-    let mut collected_to = 0u64;
-    for k in 0..n_steps {
-        if stop.load(Ordering::Relaxed) {
-            stop_reason = StopReason::Interrupted;
-            break;
-        }
-        let t = k as f64 * scn.dt_s;
-        let base = schedule.at(t);
-        let drives = ctl.command(base, t, scn.control.enabled);
-        let out = match brain.step(drives) {
-            Ok(o) => o,
-            Err(e) => {
-                stop_reason = StopReason::Error {
-                    part: LoopPart::Cpg,
-                    step: k as u64 + 1,
-                    time_s: t,
-                    message: e.to_string(),
-                };
-                break;
-            }
-        };
-        if let (Some(b), Some(rec)) = (body.as_mut(), body_rec.as_mut()) {
-            let s = match b.step(&out.psi_rad) {
-                Ok(s) => s,
-                Err(e) => {
-                    stop_reason = StopReason::Error {
-                        part: LoopPart::Body,
-                        step: k as u64 + 1,
-                        time_s: t,
-                        message: e.to_string(),
-                    };
-                    break;
-                }
-            };
-            ctl.observe(s.head_yaw_rad);
-            rec.swim.record(s);
-            rec.active_targets_rad
-                .extend_from_slice(&s.joint_targets_rad);
-            rec.averaged_yaw_rad.push(ctl.averaged_yaw_rad());
-            if (k + 1) % shape_every == 0 {
-                rec.shape_time_s.push(s.time_s);
-                rec.shape.push(
-                    s.segments
-                        .iter()
-                        .map(|g| [g.origin_m[0], g.origin_m[1], g.yaw_rad])
-                        .collect(),
-                );
-            }
-        }
-        trace.push(out, drives);
-        scheduled.push(base);
-        steps += 1;
-        if (k + 1) % report_every == 0 {
-            progress.update(steps, Some(steps as f64 * scn.dt_s));
-        }
-        if (k + 1) % 1000 == 0 {
-            collect(brain.as_mut(), &mut spikes, collected_to);
-            collected_to = steps;
-        }
     }
-    collect(brain.as_mut(), &mut spikes, collected_to);
-    progress.update(steps, Some(steps as f64 * scn.dt_s));
-    progress.end();
-    let run_s = t_run.elapsed().as_secs_f64();
-    Ok(RunOutcome {
-        record: RunRecord {
-            dt_s: scn.dt_s,
-            trace,
-            scheduled,
-            body: body_rec,
-            spikes,
-            params,
-        },
-        build_s,
-        run_s,
-        steps,
-        neurons_total: built.neurons_total,
-        backend: built.backend,
-        backend_report: brain.backend_report(),
-        complete: steps as usize == n_steps,
-        stop_reason,
-    })
 }
 
 #[cfg(test)]
