@@ -11,8 +11,8 @@
 //! 3. host: [`ChipModel::read_out`] (chip → host values), then every chip probe's value is
 //!    filtered with its synapse (`Lowpass.filt`) and recorded every `sample_every`.
 //!
-//! Also shared: the LIF check of the ensembles ([`chip_lif_params`]), the factory
-//! ([`backend_factory`]) and the report ([`backend_report`]).
+//! Also shared: the LIF check of the ensembles (`chip_lif_params`), what each probe reads
+//! (`chip_probes`), the factory (`backend_factory`) and the report (`backend_report`).
 
 use crate::counters::{RunCounters, RuntimeBreakdown};
 use crate::energy::EnergyEstimate;
@@ -33,7 +33,8 @@ pub trait ChipModel: Send {
     const NAME: &'static str;
 
     /// Whether step `n` (1-based) exchanges values with the host: the chip → host values of
-    /// the previous step reach the host (default: every step).
+    /// the previous step reach the host, and held host → chip values are sent again (default:
+    /// every step).
     fn io_step(&self, _n: u64) -> bool {
         true
     }
@@ -115,9 +116,12 @@ impl ChipProbes {
     /// Empty records and zero filter states.
     fn reset(&mut self, chip: &impl ChipModel) {
         self.state = (0..self.on_chip.len())
-            .map(|pi| match self.on_chip[pi] {
-                true => vec![0.0; chip.probe_width(pi)],
-                false => vec![],
+            .map(|pi| {
+                if self.on_chip[pi] {
+                    vec![0.0; chip.probe_width(pi)]
+                } else {
+                    vec![]
+                }
             })
             .collect();
         self.data = self

@@ -2,7 +2,7 @@
 //! (`docs/semantics.md` §12).
 //!
 //! - Every neural ensemble's encoders (gain and 1/radius folded), biases, decoders (÷ dt),
-//!   voltages and filter coefficients are S16.15 ([`S1615`]).
+//!   voltages and filter coefficients are S16.15 ([`crate::S1615`]).
 //! - LIF step ([`lif_step`]): refractory neurons decrement their counter and skip; otherwise
 //!   `v += (J − v)·k` with `k = (1 − e^{−dt/τ_rc})·(1 − 2^{−11})`, `v ≥ 0`, spike when `v > 1`,
 //!   reset `v −= 1` (the overshoot is kept); refractory counter `⌊τ_ref/dt⌋` steps.
