@@ -202,7 +202,7 @@ impl SpikingCpg {
         self.build_s
     }
 
-    /// Build statistics (solve time, cache hits/misses) when the default CPU backend was used.
+    /// Build statistics (solve time, cache hits/misses) on [`BackendChoice::Cpu`].
     pub fn build_stats(&self) -> Option<&BuildStats> {
         self.build_stats.as_ref()
     }

@@ -396,7 +396,7 @@ pub fn run(
 
 /// [`run`], optionally without the scenario's perturbations (the unperturbed reference of I3).
 ///
-/// Phases: build the brain and the body ([`build_run`]), then the loop ([`ClosedLoop`]) until
+/// Phases: build the brain and the body (`build_run`), then the loop (`ClosedLoop::step`) until
 /// the last step, the stop flag or an error, collecting spikes every 1000 steps.
 pub fn run_with(
     scn: &Scenario,
