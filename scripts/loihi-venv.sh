@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Creates (idempotently) the Python venv used by the neuromorphic parity tests:
-# nengo 3.2.0, nengo-loihi 1.1.0, numpy 1.26.4, scipy < 1.14 (PyPI only).
+# nengo 3.2.0, nengo-loihi 1.1.0, numpy 1.26.4, scipy < 1.14 (the Python package registry only).
 # Venv location: ${SCPG_LOIHI_VENV:-<repo root>/.venv-loihi}. The last line printed is the
 # absolute path of the venv's python.
 set -euo pipefail

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The project's test command: sets up the Python venv with Nengo 4.1 for the parity tests
-# (idempotent, PyPI only), then runs the whole workspace's tests in release mode.
+# (idempotent, the Python package registry only), then runs the whole workspace's tests in release
+# mode.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 SCPG_NENGO_PYTHON="$(bash scripts/nengo-venv.sh | tail -n 1)"

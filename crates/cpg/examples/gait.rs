@@ -1,4 +1,4 @@
-//! Gait report of an isolated CPG run (SPEC issue 3, "Gait report").
+//! Gait report of an isolated CPG run (issue 3, "Gait report").
 //!
 //! `cargo run --release -p cpg --example gait -- --preset paper --model maths --drive 3,3 --seconds 12 --seed 0`
 //!

@@ -1,5 +1,5 @@
 """Nengo 4.1 Direct-mode replica of the authors' NRP brain (ijspeert_CPG.py + linear_gain.py),
-written from SPEC.md §1 and reference/published_model.md §4.3-§5.1, to give the `published`
+written from docs/cpg.md §3, to give the `published`
 preset an independent reference trace.
 
 Usage: .venv-nengo/bin/python crates/cpg/scripts/nengo_direct_published.py DL DR SECONDS OUT.json

@@ -1,4 +1,4 @@
-//! `cpg`: the Hopf double-chain central pattern generator of Angelidis et al. (SPEC §1), as an
+//! `cpg`: the Hopf double-chain central pattern generator of Angelidis et al. (docs/cpg.md), as an
 //! ODE integrated with RK4, with its parameters, inputs, a step-by-step interface shared with the
 //! spiking models, and gait metrics. Knows nothing of bodies.
 //!
@@ -6,7 +6,7 @@
 //! - [`inputs`]: drives over time, perturbations, initial state ([`CpgInputs`]).
 //! - [`model`]: the [`Cpg`] trait, [`CpgOutput`], [`Trace`], [`run`] and [`run_timed`].
 //! - [`maths`]: [`MathsCpg`], the ODE model.
-//! - [`network`]: the NEF network of SPEC §1 for both presets ([`build_network`]).
+//! - [`network`]: the NEF network of docs/cpg.md §6 for both presets ([`build_network`]).
 //! - [`spiking`]: [`SpikingCpg`], that network on any `nef` backend (LIF, or Direct mode).
 //! - [`metrics`]: frequency, amplitude, lags, antiphase error, lock and recovery times, quality.
 //!

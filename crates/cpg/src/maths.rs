@@ -1,6 +1,7 @@
-//! The CPG as maths: the ODE of SPEC §1 integrated with classic fourth-order Runge–Kutta at dt.
+//! The CPG as maths: the ODE of docs/cpg.md §2–3 integrated with classic fourth-order Runge–Kutta
+//! at dt.
 //!
-//! `paper` dynamics (paper eqs. 7–9), oscillator i with drive d of its side:
+//! `paper` dynamics (paper eqs. 5–7), oscillator i with drive d of its side:
 //!
 //! ```text
 //! ẋ_i = a(R² − r_i²)x_i − ω̄_i y_i + p_x        ẏ_i = a(R² − r_i²)y_i + ω̄_i x_i + p_y

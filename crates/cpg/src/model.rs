@@ -1,5 +1,5 @@
-//! The step-by-step interface shared by every CPG model (maths ODE now; Direct-mode and spiking
-//! `nef` networks later), its per-step output, errors, and a convenience [`run`] that records a
+//! The step-by-step interface shared by every CPG model (the maths ODE, and the Direct-mode and
+//! spiking `nef` networks), its per-step output, errors, and a convenience [`run`] that records a
 //! [`Trace`].
 //!
 //! # Time convention
@@ -11,7 +11,7 @@
 //! Every preset locks with θ_{k+1} − θ_k = −2π/n_segments on each side (the tail-side oscillator
 //! lags, see [`crate::params`]), so Ψ_{k+1}(t) = Ψ_k(t − T/n_segments): joint 0 (the head joint)
 //! leads and the wave travels head to tail. The sign of Ψ itself is the preset's output mode:
-//! `paper` Ψ_k = α(x̂_right − x̂_left) (positive when the right side is more active, paper eq. 8),
+//! `paper` Ψ_k = α(x̂_right − x̂_left) (positive when the right side is more active, paper eq. 4),
 //! `published` Ψ_k = α(x_left − x_right) (the authors' `linear_gain.py`). Flipping that sign
 //! mirrors the body shape but does not change the direction of travel.
 

@@ -1,4 +1,4 @@
-//! The CPG as an NEF network (SPEC §1 "The spiking network"): one builder for both presets and
+//! The CPG as an NEF network (docs/cpg.md §6): one builder for both presets and
 //! both neuron modes (LIF spiking, or Nengo's `Direct` for exact maths on the same schedule).
 //!
 //! # Topology (both presets)
@@ -32,7 +32,7 @@
 //! so |v|² ≤ 0.271 + 0.271 + (8.17/14)² = 0.884, |v| ≤ 0.94 inside the unit ball at the highest
 //! drive (|v| = 0.68 at d = 3); only the unlocked coupling transients (up to ≈ 15 rad/s) saturate.
 //! The recurrent connection (τ_rec = 0.1 s) decodes τ·f(v) + [x, y] into dims 0–1, f = paper
-//! eqs. 7–8 with ω̄ = s_ω v2, R = s_R v3, a = `convergence`. Dims 2–3 are not recurrent: they hold
+//! eqs. 5–6 with ω̄ = s_ω v2, R = s_R v3, a = `convergence`. Dims 2–3 are not recurrent: they hold
 //! the 5 ms-filtered sum of their inputs, ω(d)/s_ω and R(d)/s_R from the drive (0 outside
 //! [d_low, d_high]) plus the decoded coupling terms w/r_i[…]/s_ω. Perturbations: transform τ_rec
 //! on dims 0–1 (so a value adds to ẋ, ẏ), 1/s_ω on dim 2 and 1/s_R on dim 3 (so values are in
@@ -171,7 +171,7 @@ pub fn probe_synapse_s(params: &CpgParams) -> f64 {
         .unwrap_or(params.network.synapse_tau_s)
 }
 
-/// Build the network of SPEC §1 for `params` (see the module doc), with
+/// Build the network of docs/cpg.md §6 for `params` (see the module doc), with
 /// `params.network.neurons_per_ensemble` neurons per oscillator and coupling ensemble (and per
 /// spiking drive population). Objects are added in a fixed order (inputs, drive populations,
 /// oscillators with their connections, couplings, probes): the per-object seeds of the build

@@ -1,4 +1,4 @@
-//! CPG parameters (SPEC §1): one plain serde struct, the presets `paper` (default) and
+//! CPG parameters (docs/cpg.md): one plain serde struct, the presets `paper` (default) and
 //! `published`, validation, and the oscillator / coupling topology of the double chain.
 //!
 //! # Index convention (both presets)
@@ -16,11 +16,11 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 use thiserror::Error;
 
-/// Which equations the model integrates (SPEC §1 "Two presets, one topology").
+/// Which equations the model integrates (docs/cpg.md §4).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Dynamics {
-    /// Paper eqs. 7–9: ẋ = a(R² − r²)x − ω̄y, ẏ = a(R² − r²)y + ω̄x, ω = 2πν(d) (rad/s).
+    /// Paper eqs. 5–7: ẋ = a(R² − r²)x − ω̄y, ẏ = a(R² − r²)y + ω̄x, ω = 2πν(d) (rad/s).
     #[default]
     Paper,
     /// Authors' script (`ijspeert_CPG.py`): τẋ = −x + f(x), f = [γ(μ − r²)x − w y, γ(μ − r²)y + w x],
@@ -32,7 +32,7 @@ pub enum Dynamics {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum OutputMode {
-    /// Paper: x̂_i = r_i + x_i = r_i(1 + cos θ_i) ≥ 0 and Ψ_k = α(x̂_k,right − x̂_k,left) (eq. 8).
+    /// Paper: x̂_i = r_i + x_i = r_i(1 + cos θ_i) ≥ 0 and Ψ_k = α(x̂_k,right − x̂_k,left) (eq. 4).
     #[default]
     PaperMotoneuron,
     /// Authors' `linear_gain.py`: x̂_i = x_i (Cartesian, zero mean) and Ψ_k = α(x_k,left − x_k,right).
@@ -46,7 +46,7 @@ pub enum Preset {
     /// The paper's equations done the NEF way (default).
     #[default]
     Paper,
-    /// The authors' published script, constant by constant (SPEC §1, published_model.md §5.1).
+    /// The authors' published script, constant by constant (docs/cpg.md §3).
     Published,
 }
 
@@ -61,7 +61,7 @@ impl std::str::FromStr for Preset {
     }
 }
 
-/// Drive → frequency / amplitude maps (paper eqs. 10–11), zero outside [d_low, d_high].
+/// Drive → frequency / amplitude maps (paper eqs. 8–9), zero outside [d_low, d_high].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DriveMap {
@@ -81,7 +81,7 @@ pub struct DriveMap {
 
 impl Default for DriveMap {
     fn default() -> Self {
-        // Ijspeert et al. 2007, body oscillators (SPEC §1).
+        // Ijspeert et al. 2007, body oscillators (docs/cpg.md §2).
         DriveMap {
             c_nu1: 0.2,
             c_nu0: 0.3,
@@ -196,7 +196,7 @@ impl Default for NetworkParams {
     }
 }
 
-/// All parameters of the Hopf double-chain CPG (SPEC §1). `Default` is the `paper` preset.
+/// All parameters of the Hopf double-chain CPG (docs/cpg.md). `Default` is the `paper` preset.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CpgParams {
@@ -240,7 +240,7 @@ impl Default for CpgParams {
 }
 
 impl CpgParams {
-    /// The `paper` preset: eqs. 7–11 with Ijspeert 2007 drive maps, w = 10, lags 2π/n and π.
+    /// The `paper` preset: eqs. 5–9 with Ijspeert 2007 drive maps, w = 10, lags 2π/n and π.
     ///
     /// α: at lock the left and right oscillators of a segment are in antiphase with r = R(d), so
     /// x̂_R − x̂_L = R(cos θ − cos(θ + π)) = 2R cos θ and the joint amplitude is 2αR(d). With
@@ -248,7 +248,7 @@ impl CpgParams {
     /// 0.2502 rad at d = 3 (0.209 rad at d = 2, 0.292 rad at d = 4).
     ///
     /// a = 30: the radial dynamics ṙ = a(R² − r²)r relax at 2aR² = 9.2 s⁻¹ at d = 3, close to the
-    /// 10 s⁻¹ critical-damping rate of Ijspeert 2007's amplitude equation (a = 20 in eq. 6).
+    /// 10 s⁻¹ critical-damping rate of Ijspeert 2007's amplitude equation (a = 20 in eq. 2).
     pub fn paper() -> Self {
         CpgParams {
             dynamics: Dynamics::Paper,
@@ -268,7 +268,7 @@ impl CpgParams {
         }
     }
 
-    /// The `published` preset: the authors' `ijspeert_CPG.py` + `linear_gain.py` (SPEC §1).
+    /// The `published` preset: the authors' `ijspeert_CPG.py` + `linear_gain.py` (docs/cpg.md).
     pub fn published() -> Self {
         CpgParams {
             dynamics: Dynamics::Published,

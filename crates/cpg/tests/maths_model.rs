@@ -77,7 +77,7 @@ fn paper_joint_amplitude_at_drive_three_is_a_quarter_radian() {
 }
 
 /// Published preset at drives (3, 3), started as the authors' script starts (zero + kick), vs the
-/// Nengo 4.1 Direct-mode measurements of published_model.md §6.
+/// Nengo 4.1 Direct-mode measurements of docs/cpg.md §9.
 #[test]
 fn published_preset_matches_nengo_direct_measurement() {
     let p = CpgParams::published();
@@ -112,8 +112,8 @@ fn published_preset_matches_nengo_direct_measurement() {
             ((a - psi_theory) / psi_theory).abs() < 0.002,
             "{a} vs {psi_theory}"
         );
-        // The reference note reports 0.233–0.242 rad; our own Nengo 4.1 Direct replica of the
-        // script gives 0.2281 rad, like this ODE (README). Hold it within 3 % of the note's band.
+        // docs/cpg.md §9 records 0.233–0.242 rad; our own Nengo 4.1 Direct replica of the
+        // script gives 0.2281 rad, like this ODE (README). Hold it within 3 % of that band.
         assert!(*a > 0.97 * 0.233 && *a < 0.242, "{a}");
     }
     // Lag of neighbouring joints ≈ π/4, head to tail (joint 0 leads), joint 4 in antiphase.
@@ -130,7 +130,7 @@ fn published_preset_matches_nengo_direct_measurement() {
     assert!(rep.antiphase_error_deg < 0.5);
 }
 
-/// Published preset at the other drive pairs of published_model.md §6 (frequency within 1 %).
+/// Published preset at the other drive pairs of docs/cpg.md §9 (frequency within 1 %).
 #[test]
 fn published_preset_other_drives_match_nengo_frequencies() {
     let p = CpgParams::published();
@@ -309,7 +309,7 @@ fn i4_asymmetric_drive_paper() {
     }
 }
 
-/// I4 on the published preset: amplitudes move, but (as published_model.md §6 measured) the
+/// I4 on the published preset: amplitudes move, but (as measured in docs/cpg.md §9) the
 /// zero-mean Cartesian output gives almost no Ψ offset.
 #[test]
 fn i4_asymmetric_drive_published_has_no_offset() {

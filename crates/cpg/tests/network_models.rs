@@ -344,7 +344,7 @@ fn spiking_paper_matches_maths_and_improves_with_neurons() {
 }
 
 /// Spiking `published` preset with 2000 neurons vs Nengo 4.1's spiking run of the authors' brain
-/// (published_model.md §6: 0.719 Hz, Ψ amplitude 0.225–0.236 rad, neighbour lag ≈ π/4, head to
+/// (docs/cpg.md §9: 0.719 Hz, Ψ amplitude 0.225–0.236 rad, neighbour lag ≈ π/4, head to
 /// tail), statistics over t > 4 s of 12 s at drives (3, 3).
 #[test]
 fn spiking_published_matches_nengo_spiking() {

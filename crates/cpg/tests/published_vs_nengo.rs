@@ -172,7 +172,7 @@ fn published_maths_matches_live_nengo_direct_asymmetric() {
         );
         assert!((rep.neighbour_lag_rad[k - 1] - nengo_lag).abs() < 0.5f64.to_radians());
     }
-    // The note (§6) measured 0.776 Hz and 0.249 rad at (4, 3).
+    // The Nengo 4.1 Direct run of docs/cpg.md §9 gave 0.776 Hz and 0.249 rad at (4, 3).
     assert!((rep.frequency_hz - 0.776).abs() / 0.776 < 0.01);
 }
 

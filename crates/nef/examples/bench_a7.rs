@@ -1,6 +1,6 @@
-//! Benchmark of the reference note's A.7 model: 40 ensembles × 2000 LIF neurons × 4-D, a Node into
-//! ensemble 0, a chain ens_i → ens_{i+1} (Lowpass 5 ms), a recurrent connection on each ensemble
-//! (τ = 0.1 s, transform 0.5) and a decoded probe per ensemble (τ = 10 ms), 1 ms steps.
+//! Benchmark of the A.7 model (docs/semantics.md §7): 40 ensembles × 2000 LIF neurons × 4-D, a Node
+//! into ensemble 0, a chain ens_i → ens_{i+1} (Lowpass 5 ms), a recurrent connection on each
+//! ensemble (τ = 0.1 s, transform 0.5) and a decoded probe per ensemble (τ = 10 ms), 1 ms steps.
 //!
 //! `cargo run --release -p nef --example bench_a7 -- --threads N --seconds S [--no-cache]`
 //! Last line: one JSON object with build_s, ms_per_step, threads, neurons, ...

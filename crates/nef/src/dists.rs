@@ -1,5 +1,5 @@
-//! Distributions for ensemble parameters (reference note A.2): uniform, choice, explicit arrays, and
-//! Nengo's quasi-random `ScatteredHypersphere` (R_k sequence + inverse-CDF spherical coordinate
+//! Distributions for ensemble parameters (docs/semantics.md §2): uniform, choice, explicit arrays,
+//! and Nengo's quasi-random `ScatteredHypersphere` (R_k sequence + inverse-CDF spherical coordinate
 //! transform + random rotation) and i.i.d. `UniformHypersphere`.
 //!
 //! Difference from Nengo: the random streams are ChaCha8 instead of NumPy's MT19937, and the
@@ -170,7 +170,8 @@ fn shuffle_rows(data: &mut [f64], d: usize, rng: &mut ChaCha8Rng) {
     }
 }
 
-/// The R_k quasi-random sequence on [0,1)^k with a random offset, rows shuffled (note A.2).
+/// The R_k quasi-random sequence on [0,1)^k with a random offset, rows shuffled
+/// (docs/semantics.md §2).
 pub fn quasirandom_sequence(n: usize, k: usize, rng: &mut ChaCha8Rng) -> Vec<f64> {
     let mut out = vec![0.0; n * k];
     if k == 1 {
@@ -192,7 +193,8 @@ pub fn quasirandom_sequence(n: usize, k: usize, rng: &mut ChaCha8Rng) -> Vec<f64
     out
 }
 
-/// Quasi-random points on the unit sphere (`surface`) or uniformly in the unit ball (note A.2).
+/// Quasi-random points on the unit sphere (`surface`) or uniformly in the unit ball
+/// (docs/semantics.md §2).
 pub fn scattered_hypersphere(n: usize, d: usize, surface: bool, rng: &mut ChaCha8Rng) -> Vec<f64> {
     if n == 0 || d == 0 {
         return Vec::new();

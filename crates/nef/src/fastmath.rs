@@ -1,10 +1,10 @@
 //! `expm1` and `log1p` on the small negative arguments the LIF step needs, as fixed polynomials
 //! evaluated with fused multiply-adds.
 //!
-//! Why by hand: the LIF step (note A.1) calls `expm1(−Δ/τ_rc)` for every partially refractory
-//! neuron and `log1p(−(v−1)/(J−1))` for every spiking one: about a quarter of all neuron updates
-//! at Nengo's usual rates. glibc's general-purpose versions (range reduction, special cases, a
-//! call each) made those neurons cost ~10× a plain update. Here both arguments lie in
+//! Why by hand: the LIF step (docs/semantics.md §1) calls `expm1(−Δ/τ_rc)` for every partially
+//! refractory neuron and `log1p(−(v−1)/(J−1))` for every spiking one: about a quarter of all neuron
+//! updates at Nengo's usual rates. glibc's general-purpose versions (range reduction, special
+//! cases, a call each) made those neurons cost ~10× a plain update. Here both arguments lie in
 //! [−1/8, 0] (for dt/τ_rc ≤ 1/8), where a truncated Taylor series is accurate to < 1 ulp and is
 //! the same handful of FMAs on every CPU. Outside that range the callers use the standard library.
 //!

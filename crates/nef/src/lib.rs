@@ -3,7 +3,7 @@
 //! Describe a spiking network ([`Network`]: ensembles, nodes, connections, probes), build it
 //! ([`build`] → [`Model`]: gains, biases, encoders, factored decoders) and simulate it
 //! ([`Simulator`]) with the semantics of Nengo 4.1's reference simulator
-//! (`shared/reference/nengo_semantics.md`, sections A.1–A.7).
+//! (docs/semantics.md §1–7).
 //!
 //! ```
 //! use nef::*;

@@ -1,5 +1,5 @@
 //! The network *description* (plain data, no simulation state): ensembles, nodes, connections and
-//! probes, addressed by small copyable handles (reference note A.2–A.4 for the defaults).
+//! probes, addressed by small copyable handles (docs/semantics.md §2–4 for the defaults).
 
 use crate::dists::Dist;
 use crate::neurons::{Lif, NeuronType};
@@ -108,7 +108,7 @@ impl Endpoint {
 #[derive(Debug, Clone)]
 pub enum NeuronModel {
     /// No neurons: the ensemble passes its input through and connections apply their function
-    /// exactly, on the same schedule (note A.5).
+    /// exactly, on the same schedule (docs/semantics.md §5).
     Direct,
     /// A neuron model.
     Neural(Arc<dyn NeuronType>),
@@ -365,7 +365,7 @@ impl Node {
     }
 }
 
-/// A synapse filtering a connection or probe (note A.4).
+/// A synapse filtering a connection or probe (docs/semantics.md §4).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Synapse {
     /// No filter and no delay (`synapse=None`).

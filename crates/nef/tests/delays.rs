@@ -1,5 +1,5 @@
-//! The step-ordering and delay table of reference note A.4 and the Direct-mode chain of A.5,
-//! built in nef and checked against the note's hand values.
+//! The step-ordering and delay table of docs/semantics.md §4 and the Direct-mode chain of §5,
+//! built in nef and checked against the hand values recorded there.
 
 mod common;
 use common::opts;
@@ -67,7 +67,7 @@ fn sample_every_records_every_second_step() {
 
 #[test]
 fn slices_route_dimensions_like_nengo() {
-    // note A.4: Node[0] -> ens[2] and Node -> ens[:2] with transform [[1,0],[0,2]]
+    // docs/semantics.md §4: Node[0] -> ens[2] and Node -> ens[:2] with transform [[1,0],[0,2]]
     let mut net = Network::new();
     let node = net.add_node(Node::constant(vec![0.3, -0.2]));
     let e = net.add_ensemble(Ensemble::new(10, 3));

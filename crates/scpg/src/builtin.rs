@@ -1,6 +1,7 @@
-//! The scenarios of SPEC §4, compiled into the binary so `scpg run NAME` works from any folder.
+//! The scenarios of docs/closed_loop.md §4, compiled into the binary so `scpg run NAME` works from
+//! any folder.
 
-/// (name, TOML text) of every built-in scenario, in the order of SPEC §4.
+/// (name, TOML text) of every built-in scenario, in the order of docs/closed_loop.md §4.
 pub const SCENARIOS: &[(&str, &str)] = &[
     (
         "i1_limit_cycle",

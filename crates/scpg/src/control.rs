@@ -1,7 +1,7 @@
-//! The heading controller (SPEC §3, paper §2.4.1 eqs. 14–15).
+//! The heading controller (docs/closed_loop.md §3, paper §2.4.1 eqs. 14–15).
 //!
 //! R_z is the head yaw averaged over the last `window_s` (the published plugin's 501-sample deque,
-//! `published_model.md` §3.4, but on the yaw angle in radians instead of the quaternion z). With
+//! docs/closed_loop.md §3, but on the yaw angle in radians instead of the quaternion z). With
 //! the heading error e = R_z − R_z,target (rad):
 //!
 //! ```text

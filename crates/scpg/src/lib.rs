@@ -1,6 +1,6 @@
 //! # scpg — the closed-loop spiking CPG + swimming lamprey robot app
 //!
-//! The product a user runs (SPEC §3–4, §6): scenario files (`scenarios/*.toml`, schema in
+//! The product a user runs (docs/closed_loop.md): scenario files (`scenarios/*.toml`, schema in
 //! `docs/scenarios.md`), the closed loop at 1 ms (CPG → joint targets → body → sensors → heading
 //! controller → drives), and run folders with the resolved scenario, `summary.json`, time series
 //! (CSV, NPZ), plots (PNG with an embedded font, SVG) and an animation (GIF + snapshot strip).

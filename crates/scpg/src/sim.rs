@@ -1,6 +1,6 @@
-//! The closed loop at dt (SPEC §3): CPG step → joint targets Ψ → body step (PD, drag, physics) →
-//! sensors → heading controller → drives for the next step. With `body.enabled = false` only the
-//! CPG runs (isolated-CPG experiments).
+//! The closed loop at dt (docs/closed_loop.md §1): CPG step → joint targets Ψ → body step (PD,
+//! drag, physics) → sensors → heading controller → drives for the next step. With
+//! `body.enabled = false` only the CPG runs (isolated-CPG experiments).
 //!
 //! Step k (t = k·dt → t + dt):
 //! 1. the drives d_k (scheduled drives plus the controller's correction from the sensors after

@@ -1,5 +1,6 @@
-//! End-to-end checks of each scenario's qualitative outcome (SPEC §4), with the maths CPG so the
-//! suite stays short. Thresholds come from the issue and from analytic values of the paper preset.
+//! End-to-end checks of each scenario's qualitative outcome (docs/closed_loop.md §4), with the
+//! maths CPG so the suite stays short. Thresholds come from the issue and from analytic values of
+//! the paper preset.
 
 use scpg::scenario::{CpgModel, Scenario};
 use scpg::sim::{self, NoProgress};

@@ -1,7 +1,8 @@
 //! The simulated body: the robot model built into a Rapier 2-D world, stepped in closed loop.
 //!
 //! One call of [`Body::step`] is one physics step of Δt (default 1 ms):
-//! 1. the targets handed in at the *previous* call become active (one step of latency, SPEC §2);
+//! 1. the targets handed in at the *previous* call become active (one step of latency,
+//!    docs/body.md §3);
 //! 2. PD torques τ_k = −Kp e − Kd ė from the current joint state and the active targets
 //!    ([`crate::pd`]), applied as equal and opposite torques on the two segments of each joint;
 //! 3. Ekeberg drag on every segment from its velocity relative to the water ([`crate::drag`],
@@ -50,7 +51,7 @@ pub struct InitialPose {
 
 impl InitialPose {
     /// The published world's start: head module frame at the origin, pointing along world −x
-    /// (heading π), body trailing towards +x (`published_model.md` §1).
+    /// (heading π), body trailing towards +x (docs/body.md §2).
     pub fn published() -> Self {
         InitialPose {
             head_position_m: [0.0, 0.0],

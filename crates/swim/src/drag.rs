@@ -1,5 +1,5 @@
 //! Hydrodynamics: the Ekeberg (1993) quadratic drag on each body segment (paper §2.4, eqs. 10–13;
-//! `published_model.md` §3.2).
+//! docs/body.md §4).
 //!
 //! For a segment with unit body axis ê∥ = (cos θ, sin θ) (θ its yaw, ê∥ pointing to the head) and
 //! lateral axis ê⊥ = (−sin θ, cos θ), and with the velocity of its drag point *relative to the water*

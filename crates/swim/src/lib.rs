@@ -1,4 +1,4 @@
-//! # swim — the swimming lamprey robot of scpg (SPEC §2, paper §2.4)
+//! # swim — the swimming lamprey robot of scpg (docs/body.md, paper §2.4)
 //!
 //! A 9-segment, 8-joint AmphiBot-like robot ([`RobotModel::published`]) simulated with
 //! [Rapier](https://rapier.rs) in the plane, driven by PD joints with Gazebo semantics, pushed by
@@ -36,7 +36,7 @@
 //! ## Design decisions
 //! * **rapier2d (f64)**, not rapier3d: the published robot is ~2.6× buoyant and swims pressed
 //!   against a frictionless ceiling with only yaw joints and no gravity in the plane
-//!   (`published_model.md` §2), so its motion is planar. 2-D drops the vertical constraint
+//!   (docs/body.md §1), so its motion is planar. 2-D drops the vertical constraint
 //!   altogether, is exact for that case and is cheaper. The segments' small z CoG offsets and
 //!   their ixx/iyy play no role in planar motion and are dropped; izz is merged per segment with
 //!   the parallel-axis theorem from the published link table ([`model::published`]).

@@ -1,4 +1,4 @@
-//! Recording of per-step sensors and swim metrics over a time window (SPEC §2 "Metrics").
+//! Recording of per-step sensors and swim metrics over a time window (docs/body.md §8).
 //!
 //! Definitions, over the samples with `from_s ≤ t ≤ to_s` (ψ = unwrapped head yaw, c = centre of
 //! mass, h = head CoG, ψ₀ and c₀ = the first recorded sample, normally the initial pose):

@@ -1,5 +1,4 @@
-//! The robot as data: rigid segments joined in a chain by yaw joints (SPEC §2,
-//! `published_model.md` §1).
+//! The robot as data: rigid segments joined in a chain by yaw joints (docs/body.md §2).
 //!
 //! # Frames and signs
 //! * World: x, y in the swimming plane, z up (out of the plane, towards the viewer of a top view).
@@ -117,7 +116,7 @@ impl Default for RobotModel {
     }
 }
 
-/// Raw link data of the published `amphibot8_joints.sdf` (`published_model.md` §1.1), planar part.
+/// Raw link data of the published `amphibot8_joints.sdf` (docs/body.md §2), planar part.
 pub mod published {
     /// Spacing of modules and joints along the body (m).
     pub const PITCH_M: f64 = 0.0975;
@@ -175,7 +174,7 @@ fn merge(links: &[(f64, [f64; 2], f64)]) -> (f64, [f64; 2], f64) {
 }
 
 impl RobotModel {
-    /// The published 9-segment, 8-joint AmphiBot-like robot (`published_model.md` §1): fixed links
+    /// The published 9-segment, 8-joint AmphiBot-like robot (docs/body.md §2): fixed links
     /// merged into segments (head = module 0 + connector 0 + eyes, 0.244 kg; 1–7 = module +
     /// connector, 0.234 kg; tail = module 8 + tail, 0.232 kg), joints 0.0975 m apart, Kp 5 (head
     /// joint) / 10, Kd 0.05, drag λ∥ = 1, λ⊥ = 250 at each segment's CoG.

@@ -1,4 +1,4 @@
-//! Joint PD control with Gazebo `common::PID` semantics (SPEC §2, `published_model.md` §3.3).
+//! Joint PD control with Gazebo `common::PID` semantics (docs/body.md §3).
 //!
 //! ```text
 //!     e_k  = q_k − q_target,k                       (rad)

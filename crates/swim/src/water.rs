@@ -1,5 +1,5 @@
 //! Water: a velocity field made of a uniform current plus rectangular zones with their own velocity
-//! (the paper's "speed barrier", §2.4.1 and `published_model.md` §3.2).
+//! (the paper's "speed barrier", §2.4.1 and docs/body.md §5).
 //!
 //! A point takes the velocity of the **last** zone in the list that contains it (zones are
 //! axis-aligned rectangles in world coordinates, bounds inclusive); a point in no zone takes the

@@ -195,7 +195,8 @@ pub(crate) fn fold_decoders(
                 );
             }
             if let Sink::Currents(post) = conn.sink {
-                // W_full row j = E_post[:, post_slice] · (T d_j)  (note A.3, weights=True)
+                // W_full row j = E_post[:, post_slice] · (T d_j)  (docs/semantics.md §3,
+                // weights=True)
                 let Target::Ensemble(_) = net.connections[ci].1.target else {
                     unreachable!()
                 };

@@ -13,7 +13,7 @@ pub fn default_n_eval_points(n_neurons: usize, dims: usize) -> usize {
     (500 * dims).clamp(750, 2500).max(2 * n_neurons)
 }
 
-/// Per-object seeds drawn from the master seed in Nengo's object-type order (note A.6):
+/// Per-object seeds drawn from the master seed in Nengo's object-type order (docs/semantics.md §6):
 /// connections, ensembles, nodes, probes; each draw happens even when the object has its own seed.
 pub(crate) struct Seeds {
     pub(crate) ensembles: Vec<u64>,

@@ -120,7 +120,7 @@ pub fn clear_upper_simd_state() {
 /// One solved decoder set: decoders (n × d, row-major) and RMS error per column.
 pub type Solved = (Vec<f64>, Vec<f64>);
 
-/// Nengo's `LstsqL2` with a Cholesky solve (note A.3): `σ = reg·max(A)`,
+/// Nengo's `LstsqL2` with a Cholesky solve (docs/semantics.md §3): `σ = reg·max(A)`,
 /// `(AᵀA + m σ² I) X = AᵀY`. Returns X (n × d, row-major) and the RMS error per target column.
 /// Sequential (deterministic); the Gram matrix is factored once for all right-hand sides.
 pub fn lstsq_l2(

@@ -4,7 +4,7 @@ use super::neuron_type::NeuronType;
 use super::neuron_type::{bits_key, NeuronParams};
 use super::state::{NeuronState, StepOutput};
 
-/// LIF rate curve: `1 / (τ_ref + τ_rc·log1p(1/(J−1)))` for J > 1, else 0 (note A.1).
+/// LIF rate curve: `1 / (τ_ref + τ_rc·log1p(1/(J−1)))` for J > 1, else 0 (docs/semantics.md §1).
 #[inline]
 pub fn lif_rate(j: f64, tau_rc: f64, tau_ref: f64) -> f64 {
     if j > 1.0 {
@@ -33,7 +33,7 @@ pub fn check_lif_parameters(
     Ok(())
 }
 
-/// Nengo's analytic LIF gain/bias (note A.1): `z = 1/(1 − exp((τ_ref − 1/m)/τ_rc))`,
+/// Nengo's analytic LIF gain/bias (docs/semantics.md §1): `z = 1/(1 − exp((τ_ref − 1/m)/τ_rc))`,
 /// `gain = (1 − z)/(c − 1)`, `bias = 1 − gain·c`.
 pub fn lif_gain_bias(max_rate_hz: f64, intercept: f64, tau_rc: f64, tau_ref: f64) -> (f64, f64) {
     let z = 1.0 / (1.0 - ((tau_ref - 1.0 / max_rate_hz) / tau_rc).exp());
@@ -42,7 +42,8 @@ pub fn lif_gain_bias(max_rate_hz: f64, intercept: f64, tau_rc: f64, tau_ref: f64
     (gain, bias)
 }
 
-/// Inverse LIF map (note A.1): `c = (1 − bias)/gain`, `m = 1/(τ_ref − τ_rc·log1p(1/(gain(c − 1) − 1)))`.
+/// Inverse LIF map (docs/semantics.md §1): `c = (1 − bias)/gain`,
+/// `m = 1/(τ_ref − τ_rc·log1p(1/(gain(c − 1) − 1)))`.
 pub fn lif_max_rate_intercept(gain: f64, bias: f64, tau_rc: f64, tau_ref: f64) -> (f64, f64) {
     let c = (1.0 - bias) / gain;
     let m = 1.0 / (tau_ref - tau_rc * (1.0 / (gain * (c - 1.0) - 1.0)).ln_1p());

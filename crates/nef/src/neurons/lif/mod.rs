@@ -17,7 +17,7 @@ use crate::neurons::state::{NeuronState, StateLayout, StepOutput};
 use step::X86Compact;
 use step::{fused, whole_rn_max, Compact, LifStep, PortableCompact};
 
-/// Spiking leaky integrate-and-fire neuron, exactly Nengo 4.1's `LIF` (note A.1).
+/// Spiking leaky integrate-and-fire neuron, exactly Nengo 4.1's `LIF` (docs/semantics.md §1).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Lif {
     /// Membrane time constant τ_rc in seconds.

@@ -5,8 +5,9 @@ use super::step::*;
 use super::*;
 use crate::cpu::CpuFeatures;
 
-/// The verified single-neuron trace of note A.1 (v = 0.22944 after step 1, J = 0 at step 2,
-/// J = 10 from step 3): 0.21825, 0.69531, spike (t_spike 0.666 ms), 0, 0.16567, 0.6453, spike.
+/// The verified single-neuron trace of docs/semantics.md §1 (v = 0.22944 after step 1, J = 0 at
+/// step 2, J = 10 from step 3): 0.21825, 0.69531, spike (t_spike 0.666 ms), 0, 0.16567, 0.6453,
+/// spike.
 #[test]
 fn lif_trace_matches_reference_note() {
     let lif = Lif::default();
@@ -429,7 +430,7 @@ fn gain_bias_round_trip_and_threshold() {
 
 #[test]
 fn lif_rate_hand_values() {
-    // J = 2: 1/(0.002 + 0.02 ln 2) = 63.04 Hz; J = 10: 243.47 Hz (note B.1 table)
+    // J = 2: 1/(0.002 + 0.02 ln 2) = 63.04 Hz; J = 10: 243.47 Hz (docs/semantics.md §8 table)
     assert!((lif_rate(2.0, 0.02, 0.002) - 63.04).abs() < 0.01);
     assert!((lif_rate(10.0, 0.02, 0.002) - 243.47).abs() < 0.01);
     assert_eq!(lif_rate(1.0, 0.02, 0.002), 0.0);
