@@ -1,7 +1,8 @@
 //! The LIF rate curve and its gain/bias map (docs/semantics.md §1), and Nengo's `LIFRate`.
 
+use super::neuron_type::bits_key;
 use super::neuron_type::NeuronType;
-use super::neuron_type::{bits_key, NeuronParams};
+use super::params::{LifRate, NeuronParams};
 use super::state::{NeuronState, StepOutput};
 
 /// LIF rate curve: `1 / (τ_ref + τ_rc·log1p(1/(J−1)))` for J > 1, else 0 (docs/semantics.md §1).
@@ -48,27 +49,6 @@ pub fn lif_max_rate_intercept(gain: f64, bias: f64, tau_rc: f64, tau_ref: f64) -
     let c = (1.0 - bias) / gain;
     let m = 1.0 / (tau_ref - tau_rc * (1.0 / (gain * (c - 1.0) - 1.0)).ln_1p());
     (m, c)
-}
-
-/// Non-spiking LIF rate neuron (Nengo's `LIFRate`): output = rate(J) in Hz.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct LifRate {
-    /// Membrane time constant τ_rc in seconds.
-    pub tau_rc: f64,
-    /// Refractory period τ_ref in seconds.
-    pub tau_ref: f64,
-    /// Output scale.
-    pub amplitude: f64,
-}
-
-impl Default for LifRate {
-    fn default() -> Self {
-        LifRate {
-            tau_rc: 0.02,
-            tau_ref: 0.002,
-            amplitude: 1.0,
-        }
-    }
 }
 
 impl NeuronType for LifRate {

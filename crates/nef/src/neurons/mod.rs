@@ -6,11 +6,10 @@
 mod lif;
 mod lif_rate;
 mod neuron_type;
+mod params;
 mod state;
 
-pub use lif::Lif;
-pub use lif_rate::{
-    check_lif_parameters, lif_gain_bias, lif_max_rate_intercept, lif_rate, LifRate,
-};
-pub use neuron_type::{bits_key, encode, transpose_encoders, NeuronParams, NeuronType};
+pub use lif_rate::{check_lif_parameters, lif_gain_bias, lif_max_rate_intercept, lif_rate};
+pub use neuron_type::{bits_key, encode, transpose_encoders, NeuronType};
+pub use params::{Lif, LifRate, NeuronParams};
 pub use state::{NeuronState, StateLayout, StepOutput};

@@ -1,25 +1,10 @@
 //! The neuron-model interface every model implements (Nengo's `NeuronType`), its parameters as
 //! data, and the encode step shared by the models.
 
+use super::params::NeuronParams;
 use super::state::{NeuronState, StepOutput};
-use super::{Lif, LifRate};
 use crate::cpu::CpuFeatures;
 use std::fmt::Debug;
-
-/// A neuron model's parameters as data, so that backends and exporters dispatch on the model
-/// without parsing its display name. Models defined outside `nef` report [`NeuronParams::Custom`]
-/// unless they are one of these with the same parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
-#[non_exhaustive]
-pub enum NeuronParams {
-    /// Nengo's spiking `LIF` (also reported by LIF variants that keep its four parameters and
-    /// differ only in how a chip discretises them, e.g. the Loihi model's `LoihiLif`).
-    Lif(Lif),
-    /// Nengo's `LIFRate`.
-    LifRate(LifRate),
-    /// A model `nef` does not know.
-    Custom,
-}
 
 /// A neuron model: its rate curve (used for decoder solving), its gain/bias map and its step.
 pub trait NeuronType: Send + Sync + Debug {

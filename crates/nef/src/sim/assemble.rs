@@ -2,9 +2,9 @@
 //! merged decoders, the huge-page step arrays, the initial state (and `reset`).
 
 use super::decode::{merge_decoders, MergedDecoders};
+use super::options::ProbeData;
+use super::options::{zero_threads, SimCounters};
 use super::state::{padded_zeros, ConnState, EnsState, ProbeState, Simulator};
-use super::ProbeData;
-use super::{zero_threads, SimCounters};
 use crate::builder::{Model, ProbeSource, Signal, Sink, Source};
 use crate::error::BuildError;
 use crate::network::NodeOutput;

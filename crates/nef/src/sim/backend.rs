@@ -1,11 +1,14 @@
 //! The backend interface every simulator of a built network implements (the CPU simulator,
 //! the chip models of `neuromorphic`), and what a chip model reports.
 
-use super::{ProbeData, SimCounters, SimOptions, Simulator};
+use super::options::{ProbeData, SimCounters, SimOptions};
+use super::state::Simulator;
 use crate::error::{BuildError, SimError};
 use crate::network::{Network, NodeId, ProbeId};
 use std::sync::Arc;
 
+/// A simulator of a built network: the CPU [`Simulator`] here, the neuromorphic chip models in
+/// the `neuromorphic` crate. Everything a closed loop needs, independent of the backend.
 pub trait Backend: Send {
     /// Short backend name, e.g. `cpu`, `loihi`, `spinnaker`.
     fn name(&self) -> &str;

@@ -30,78 +30,20 @@ mod assemble;
 mod backend;
 mod decode;
 pub(crate) mod hot;
+mod options;
 mod state;
 mod step;
 pub(crate) mod team;
 
 pub use backend::{cpu_backend, Backend, BackendFactory, BackendReport, EnergyReport};
+pub use options::{ProbeData, SimCounters, SimOptions};
 pub use state::Simulator;
 
-use crate::builder::{build, check_output, BuildOptions, Model};
+use crate::builder::{build, check_output, Model};
 use crate::error::{BuildError, SimError};
 use crate::network::{Network, NodeId, NodeOutput, ProbeId};
+use options::zero_threads;
 use std::sync::Arc;
-
-/// Options of a simulator.
-#[derive(Clone, Default)]
-pub struct SimOptions {
-    /// Worker threads; `None` = all cores, `Some(1)` = single-threaded.
-    pub threads: Option<usize>,
-    /// Build options (decoder cache, progress).
-    pub build: BuildOptions,
-}
-
-/// Recorded data of one probe: one row per recorded step.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct ProbeData {
-    /// Values per row.
-    pub width: usize,
-    /// Simulated time of each row in seconds.
-    pub times: Vec<f64>,
-    /// Row-major values.
-    pub data: Vec<f64>,
-}
-
-impl ProbeData {
-    /// Number of recorded rows.
-    pub fn rows(&self) -> usize {
-        self.times.len()
-    }
-    /// Row `i`.
-    pub fn row(&self, i: usize) -> &[f64] {
-        &self.data[i * self.width..(i + 1) * self.width]
-    }
-    /// Column `k` as a vector.
-    pub fn column(&self, k: usize) -> Vec<f64> {
-        (0..self.rows())
-            .map(|i| self.data[i * self.width + k])
-            .collect()
-    }
-}
-
-/// A simulator of a built network: the CPU [`Simulator`] here, the neuromorphic chip models in
-/// the `neuromorphic` crate. Everything a closed loop needs, independent of the backend.
-/// Counters of work done, for runtime and energy models.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct SimCounters {
-    /// Steps run.
-    pub steps: u64,
-    /// Neuron updates (neurons × steps).
-    pub neuron_updates: u64,
-    /// Spikes emitted.
-    pub spikes: u64,
-    /// Decoder-row additions (spikes × outgoing decoded values).
-    pub synaptic_events: u64,
-}
-
-fn zero_threads() -> BuildError {
-    BuildError::InvalidParameter {
-        object: "simulator".into(),
-        field: "threads".into(),
-        value: "0".into(),
-        allowed: ">= 1".into(),
-    }
-}
 
 impl Simulator {
     /// Builds `net` with time step `dt` (s) and master `seed`, default options (all threads,

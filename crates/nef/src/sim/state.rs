@@ -1,6 +1,6 @@
 //! The simulator's run-time state: per-ensemble, per-connection and per-probe arrays.
 
-use super::{ProbeData, SimCounters};
+use super::options::{ProbeData, SimCounters};
 use crate::builder::Model;
 use crate::neurons::{NeuronState, StepOutput};
 use std::sync::Arc;

@@ -11,35 +11,12 @@ use crate::cpu::CpuFeatures;
 use crate::neurons::lif_rate::{
     check_lif_parameters, lif_gain_bias, lif_max_rate_intercept, lif_rate,
 };
-use crate::neurons::neuron_type::{bits_key, encode, NeuronParams, NeuronType};
+use crate::neurons::neuron_type::{bits_key, encode, NeuronType};
+use crate::neurons::params::{Lif, NeuronParams};
 use crate::neurons::state::{NeuronState, StateLayout, StepOutput};
 #[cfg(target_arch = "x86_64")]
 use step::X86Compact;
 use step::{fused, whole_rn_max, Compact, LifStep, PortableCompact};
-
-/// Spiking leaky integrate-and-fire neuron, exactly Nengo 4.1's `LIF` (docs/semantics.md §1).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Lif {
-    /// Membrane time constant τ_rc in seconds.
-    pub tau_rc: f64,
-    /// Absolute refractory period τ_ref in seconds.
-    pub tau_ref: f64,
-    /// Lower bound on the membrane voltage.
-    pub min_voltage: f64,
-    /// Spike amplitude (a spike has height amplitude/dt).
-    pub amplitude: f64,
-}
-
-impl Default for Lif {
-    fn default() -> Self {
-        Lif {
-            tau_rc: 0.02,
-            tau_ref: 0.002,
-            min_voltage: 0.0,
-            amplitude: 1.0,
-        }
-    }
-}
 
 impl Lif {
     /// A packed state needs `min_voltage` = +0 (a clamp at another value would give refractory

@@ -1,0 +1,63 @@
+//! The neuron models' parameters as plain data: Nengo's `LIF` and `LIFRate` (each model *is* its
+//! parameters; their behaviour is in `lif/` and `lif_rate.rs`) and [`NeuronParams`], the
+//! enumeration backends and exporters dispatch on.
+
+/// A neuron model's parameters as data, so that backends and exporters dispatch on the model
+/// without parsing its display name. Models defined outside `nef` report [`NeuronParams::Custom`]
+/// unless they are one of these with the same parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum NeuronParams {
+    /// Nengo's spiking `LIF` (also reported by LIF variants that keep its four parameters and
+    /// differ only in how a chip discretises them, e.g. the Loihi model's `LoihiLif`).
+    Lif(Lif),
+    /// Nengo's `LIFRate`.
+    LifRate(LifRate),
+    /// A model `nef` does not know.
+    Custom,
+}
+
+/// Spiking leaky integrate-and-fire neuron, exactly Nengo 4.1's `LIF` (docs/semantics.md §1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lif {
+    /// Membrane time constant τ_rc in seconds.
+    pub tau_rc: f64,
+    /// Absolute refractory period τ_ref in seconds.
+    pub tau_ref: f64,
+    /// Lower bound on the membrane voltage.
+    pub min_voltage: f64,
+    /// Spike amplitude (a spike has height amplitude/dt).
+    pub amplitude: f64,
+}
+
+impl Default for Lif {
+    fn default() -> Self {
+        Lif {
+            tau_rc: 0.02,
+            tau_ref: 0.002,
+            min_voltage: 0.0,
+            amplitude: 1.0,
+        }
+    }
+}
+
+/// Non-spiking LIF rate neuron (Nengo's `LIFRate`): output = rate(J) in Hz.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LifRate {
+    /// Membrane time constant τ_rc in seconds.
+    pub tau_rc: f64,
+    /// Refractory period τ_ref in seconds.
+    pub tau_ref: f64,
+    /// Output scale.
+    pub amplitude: f64,
+}
+
+impl Default for LifRate {
+    fn default() -> Self {
+        LifRate {
+            tau_rc: 0.02,
+            tau_ref: 0.002,
+            amplitude: 1.0,
+        }
+    }
+}
