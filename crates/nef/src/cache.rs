@@ -4,6 +4,15 @@
 //! never sees a partial entry; every entry carries its key and a checksum, so a corrupt or
 //! mismatched entry is ignored (recomputed and overwritten), never trusted.
 //!
+//! What the checksum protects against: **corruption** — a truncated, half-written or bit-flipped
+//! file, or an entry written for another key — not **tampering**: the checksum is a plain
+//! SHA-256 of the entry, with no secret, so whoever can write the cache directory can write an
+//! entry that verifies. Keep the directory as private as the results you trust it with.
+//!
+//! An unusable directory (the path is a file, or a directory that cannot be written) costs only
+//! speed, every solve is cold, and is said once per process on stderr
+//! ([`DecoderCache::put`]), so it does not go unnoticed run after run.
+//!
 //! Location: `$SCPG_DECODER_CACHE_DIR`, else `$XDG_CACHE_HOME/scpg/decoders`, else
 //! `$HOME/.cache/scpg/decoders`. Disable with `SCPG_NO_DECODER_CACHE=1` or
 //! [`crate::CachePolicy::Disabled`].
@@ -12,6 +21,10 @@ use sha2::{Digest, Sha256};
 use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+/// The once-per-process warning about an unusable cache directory.
+static UNUSABLE_WARNING: Once = Once::new();
 
 const MAGIC: &[u8; 8] = b"SCPGDEC1";
 
@@ -115,8 +128,29 @@ impl DecoderCache {
         data.iter().all(|x| x.is_finite()).then_some(data)
     }
 
-    /// Writes an entry atomically (temporary file + rename). Errors are returned, not fatal.
+    /// Writes an entry atomically (temporary file + rename). Errors are returned, not fatal;
+    /// the first failure of a process is also said on stderr, once (the cache directory is
+    /// unusable: every later build of this process and of the next runs is cold).
     pub fn put(
+        &self,
+        key: &[u8; 32],
+        rows: usize,
+        cols: usize,
+        data: &[f64],
+    ) -> std::io::Result<()> {
+        self.write_entry(key, rows, cols, data).inspect_err(|e| {
+            UNUSABLE_WARNING.call_once(|| {
+                eprintln!(
+                    "warning: decoder cache {} is not usable ({e}): decoders are solved cold on \
+                     every run; set SCPG_DECODER_CACHE_DIR to a writable directory, or \
+                     SCPG_NO_DECODER_CACHE=1 to turn the cache off",
+                    self.dir.display()
+                )
+            })
+        })
+    }
+
+    fn write_entry(
         &self,
         key: &[u8; 32],
         rows: usize,

@@ -107,6 +107,28 @@ pub enum BuildError {
         /// Why.
         reason: String,
     },
+    /// The build would need more memory than the machine has available: refused before any
+    /// allocation (the estimate is [`crate::builder::estimate_build_bytes`]: decoder solves hold
+    /// an eval-points × neurons activity matrix and a neurons × neurons Gram matrix).
+    #[error(
+        "{object}: the build needs about {:.1} GiB of memory (estimated, decoder solves of \
+         activities and Gram matrix), more than the {:.1} GiB available",
+        gib(*.bytes_needed),
+        gib(*.bytes_available)
+    )]
+    TooLarge {
+        /// The largest ensemble (name, neurons, eval points) and the count solved at a time.
+        object: String,
+        /// Estimated peak bytes of the build.
+        bytes_needed: u64,
+        /// Bytes available (`MemAvailable` of `/proc/meminfo`).
+        bytes_available: u64,
+    },
+}
+
+/// Bytes in GiB, for messages.
+fn gib(bytes: u64) -> f64 {
+    bytes as f64 / (1u64 << 30) as f64
 }
 
 /// A backend's own build error inside [`BuildError::Backend`]: shared, so the error stays

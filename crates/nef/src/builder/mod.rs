@@ -3,6 +3,7 @@
 //! transform folded in, filter coefficients and the step schedule — that any backend can run.
 mod connection;
 mod ensemble;
+mod memory;
 mod model;
 mod probe;
 mod schedule;
@@ -10,6 +11,7 @@ mod solve;
 mod validate;
 
 pub use ensemble::default_n_eval_points;
+pub use memory::{available_memory_bytes, check_build_memory, estimate_build_bytes};
 pub use model::{
     BuildOptions, BuildStats, BuiltConnection, BuiltEnsemble, BuiltProbe, CachePolicy, Model,
     ProbeSource, ProgressFn, Signal, Sink, Source,
@@ -36,6 +38,7 @@ pub fn build(net: &Network, dt: f64, seed: u64, opts: &BuildOptions) -> Result<M
     if !(dt.is_finite() && dt > 0.0) {
         return Err(invalid("simulator", "dt", dt, "finite, > 0 s"));
     }
+    memory::check_memory(net)?;
     let seeds = draw_seeds(net, seed);
     let mut ensembles: Vec<BuiltEnsemble> = net
         .ensembles
