@@ -65,6 +65,51 @@ pub enum MetricsError {
         /// Which signal.
         what: &'static str,
     },
+    /// No joint target Ψ_k oscillates: none has a fitted amplitude of [`MIN_GAIT_AMPLITUDE_RAD`]
+    /// or more with a sinusoid that explains [`MIN_GAIT_FIT_SHARE`] of its variance. The CPG
+    /// makes no gait, so it has no frequency, lags or wave (docs/cpg.md §8).
+    #[error(
+        "the CPG does not oscillate: no joint target Ψ has a fitted amplitude ≥ {threshold_rad} \
+         rad with a sinusoid explaining ≥ {:.0} % of its variance (largest amplitude \
+         {amplitude_rad:.3e} rad, its sinusoid explains {:.0} %): no gait",
+        100.0 * MIN_GAIT_FIT_SHARE,
+        100.0 * .fit_share
+    )]
+    NoGait {
+        /// Largest fitted Ψ amplitude over the joints (rad).
+        amplitude_rad: f64,
+        /// Share of that joint's variance its fitted sinusoid explains (0–1).
+        fit_share: f64,
+        /// The amplitude threshold, [`MIN_GAIT_AMPLITUDE_RAD`] (rad).
+        threshold_rad: f64,
+    },
+}
+
+/// Smallest Ψ amplitude that counts as a gait (rad, 0.02 rad ≈ 1.1°): [`gait_report`] reports
+/// [`MetricsError::NoGait`] unless some joint target's fitted amplitude reaches it (with a fit of
+/// [`MIN_GAIT_FIT_SHARE`]). Absolute, with margin on both sides: the smallest real gait (either
+/// preset at the lowest drive, d_low = 1) has Ψ amplitudes ≈ 0.17 rad, 8× more, while a CPG that
+/// does not oscillate fits ≤ 0.005 rad over seconds (a decaying transient of the maths model, the
+/// spike noise of a quiescent spiking CPG of 50–300 neurons per ensemble), up to ≈ 0.02 rad at
+/// 10–40 neurons. docs/cpg.md §8.
+pub const MIN_GAIT_AMPLITUDE_RAD: f64 = 0.02;
+
+/// Smallest share of a joint target's variance (about its mean) that its fitted sinusoid must
+/// explain to count as a gait: (A²/2) / (A²/2 + residual²) ≥ 1/2, i.e. the sinusoid's RMS is at
+/// least the residual's. A gait, even a noisy spiking one, is mostly its sinusoid; spike noise
+/// spreads over every frequency, so the best sinusoid explains a few per cent of it (that is
+/// what keeps a short window of noise, which can fit 0.06 rad at ~150 Hz, from counting).
+pub const MIN_GAIT_FIT_SHARE: f64 = 0.5;
+
+/// Share of a signal's variance its sinusoid fit explains (0–1).
+fn fit_share(s: &SineFit) -> f64 {
+    let sine = 0.5 * s.amplitude * s.amplitude;
+    let total = sine + s.residual_rms * s.residual_rms;
+    if total > 0.0 {
+        sine / total
+    } else {
+        0.0
+    }
 }
 
 fn check(what: &'static str, s: &[f64], needed: usize) -> Result<(), MetricsError> {
@@ -340,7 +385,9 @@ pub struct GaitReport {
     pub antiphase_error_deg: f64,
 }
 
-/// Gait statistics of `trace` over [t0_s, t1_s) (s).
+/// Gait statistics of `trace` over [t0_s, t1_s) (s); [`MetricsError::NoGait`] when no joint
+/// target oscillates by [`MIN_GAIT_AMPLITUDE_RAD`] (a frequency of a non-oscillating CPG would be
+/// that of its noise).
 pub fn gait_report(trace: &Trace, t0_s: f64, t1_s: f64) -> Result<GaitReport, MetricsError> {
     let r = trace.range(t0_s, t1_s);
     let n_j = trace.psi_rad.len();
@@ -362,6 +409,19 @@ pub fn gait_report(trace: &Trace, t0_s: f64, t1_s: f64) -> Result<GaitReport, Me
     let fits: Vec<SineFit> = (0..n_j)
         .map(|k| fit_sine(&trace.psi_rad[k][r.clone()], dt, t_start, f))
         .collect::<Result<_, _>>()?;
+    let gait = fits
+        .iter()
+        .any(|s| s.amplitude >= MIN_GAIT_AMPLITUDE_RAD && fit_share(s) >= MIN_GAIT_FIT_SHARE);
+    if !gait {
+        let largest = fits
+            .iter()
+            .max_by(|a, b| a.amplitude.total_cmp(&b.amplitude));
+        return Err(MetricsError::NoGait {
+            amplitude_rad: largest.map_or(0.0, |s| s.amplitude),
+            fit_share: largest.map_or(0.0, fit_share),
+            threshold_rad: MIN_GAIT_AMPLITUDE_RAD,
+        });
+    }
     let neighbour: Vec<f64> = (1..n_j)
         .map(|k| phase_lag_rad(&fits[k - 1], &fits[k]))
         .collect();
