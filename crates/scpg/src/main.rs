@@ -103,6 +103,23 @@ fn load(arg: &str, overrides: &[String]) -> Result<(Scenario, String), scpg::Sce
     })
 }
 
+/// Writes one line to standard output. A reader that went away (a closed pipe: `scpg list |
+/// head -1`) ends the process quietly with status 141 (128 + SIGPIPE, what a shell reports for a
+/// command killed by SIGPIPE); any other write error (a full disk: `scpg list > /dev/full`) ends
+/// it with a message naming standard output and status 1. Never a panic.
+fn say(text: impl std::fmt::Display) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = writeln!(out, "{text}").and_then(|()| out.flush()) {
+        drop(out);
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(141);
+        }
+        eprintln!("error: writing to standard output: {e}");
+        std::process::exit(1);
+    }
+}
+
 /// indicatif progress for the long phases: simulated time, real-time factor and ETA.
 struct Bar {
     quiet: bool,
@@ -207,8 +224,8 @@ fn map_cmd(
     };
     let report = neuromorphic::map(&net.network, target, &opts)
         .map_err(|e| anyhow::anyhow!("mapping {file} onto {backend}: {e}"))?;
-    println!("{}", report.table());
-    println!("{}", report.summary_json());
+    say(report.table());
+    say(report.summary_json());
     Ok(0)
 }
 
@@ -242,7 +259,7 @@ fn run_cmd(
     let report = app::execute(&scn, &file, &dir, &stop, &mut bar)?;
     let s = &report.summary;
     let f = |v: Option<f64>| v.map_or("n/a".to_string(), |x| format!("{x:.3}"));
-    println!(
+    say(format_args!(
         "{}: {} ({} s simulated, {:.1}x real time) speed {} m/s, heading error final {} / max {} deg, drift {} m, f {} Hz -> {}",
         s.scenario,
         if s.complete { "complete" } else { "INCOMPLETE" },
@@ -254,7 +271,7 @@ fn run_cmd(
         f(s.lateral_drift_m),
         f(s.frequency_hz),
         report.dir.display()
-    );
+    ));
     match &report.outcome.stop_reason {
         StopReason::Finished => Ok(0),
         StopReason::Interrupted => {
@@ -321,7 +338,7 @@ fn main() {
                 } else {
                     ""
                 };
-                println!("{name:<22} {d}{mark}");
+                say(format_args!("{name:<22} {d}{mark}"));
             }
             0
         }
@@ -329,17 +346,17 @@ fn main() {
             Ok((scn, f)) => {
                 if verbose {
                     match scn.resolved_toml(&f) {
-                        Ok(t) => print!("{t}"),
+                        Ok(t) => say(t.trim_end_matches('\n')),
                         Err(e) => {
                             eprintln!("error: {e}");
                             std::process::exit(2);
                         }
                     }
                 }
-                println!(
+                say(format_args!(
                     "{f}: ok ({}: {} s, cpg.model = {:?})",
                     scn.name, scn.duration_s, scn.cpg.model
-                );
+                ));
                 0
             }
             Err(e) => {

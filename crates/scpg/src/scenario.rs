@@ -259,6 +259,8 @@ pub struct AnalysisSection {
     /// Negative means half the duration.
     pub from_s: f64,
     /// Heading errors (max) are taken from this time on (s), after the start-up transient.
+    /// Negative means 3 s, or the last sample of a run shorter than 3 s
+    /// ([`Scenario::heading_from_s`]).
     pub heading_from_s: f64,
     /// Seconds skipped after each drive change before per-phase metrics are taken (s).
     pub phase_settle_s: f64,
@@ -271,7 +273,7 @@ impl Default for AnalysisSection {
     fn default() -> Self {
         AnalysisSection {
             from_s: -1.0,
-            heading_from_s: 3.0,
+            heading_from_s: -1.0,
             phase_settle_s: 2.0,
             heading_window_s: 2.0,
         }
@@ -345,7 +347,9 @@ pub struct Scenario {
     pub description: String,
     /// Simulated time (s).
     pub duration_s: f64,
-    /// Seed of every random draw (initial state, network build).
+    /// Seed of every random draw (initial state, network build): any u64; in TOML an integer up
+    /// to 2⁶³ − 1 or a string of digits (TOML integers are i64), see [`seed_toml`].
+    #[serde(with = "seed_toml")]
     pub seed: u64,
     /// Closed-loop step (s); the CPG and the physics both step at dt_s.
     pub dt_s: f64,
@@ -387,6 +391,89 @@ impl Default for Scenario {
             output: OutputSection::default(),
             sweep: SweepSection::default(),
         }
+    }
+}
+
+/// `seed` in TOML: TOML integers are i64, so a seed up to 2⁶³ − 1 is an integer and a larger
+/// one (any u64) is written as a string of decimal digits (`seed = "18446744073709551615"`); both
+/// forms are read, and `--seed N` / `--set seed=N` take any u64.
+pub mod seed_toml {
+    use serde::de::{self, Visitor};
+    use serde::{Deserializer, Serializer};
+
+    const EXPECTED: &str = "a seed: an integer in [0, 18446744073709551615] (above \
+        9223372036854775807 written as a string of digits, e.g. \"18446744073709551615\")";
+
+    /// An integer when it fits TOML's i64, else a string of digits.
+    pub fn serialize<S: Serializer>(seed: &u64, s: S) -> Result<S::Ok, S::Error> {
+        match i64::try_from(*seed) {
+            Ok(v) => s.serialize_i64(v),
+            Err(_) => s.serialize_str(&seed.to_string()),
+        }
+    }
+
+    /// A non-negative integer, or a string of decimal digits within u64.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<u64, D::Error> {
+        struct Seed;
+        impl Visitor<'_> for Seed {
+            type Value = u64;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str(EXPECTED)
+            }
+            fn visit_u64<E: de::Error>(self, v: u64) -> Result<u64, E> {
+                Ok(v)
+            }
+            fn visit_i64<E: de::Error>(self, v: i64) -> Result<u64, E> {
+                u64::try_from(v).map_err(|_| E::invalid_value(de::Unexpected::Signed(v), &self))
+            }
+            fn visit_str<E: de::Error>(self, v: &str) -> Result<u64, E> {
+                if v.is_empty() || !v.bytes().all(|b| b.is_ascii_digit()) {
+                    return Err(E::invalid_value(de::Unexpected::Str(v), &self));
+                }
+                v.parse()
+                    .map_err(|_| E::invalid_value(de::Unexpected::Str(v), &self))
+            }
+        }
+        d.deserialize_any(Seed)
+    }
+}
+
+/// Longest scenario `name` (characters): it names the run folder.
+pub const MAX_NAME_LEN: usize = 100;
+
+/// Whether `name` is a safe run-folder name: 1 to [`MAX_NAME_LEN`] characters of
+/// `[A-Za-z0-9_.-]`, not starting with `.` or `-` (no path separators, no hidden or
+/// option-like names, nothing that leaves `runs/`).
+pub fn is_safe_name(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= MAX_NAME_LEN
+        && !name.starts_with(['.', '-'])
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"_.-".contains(&b))
+}
+
+/// The default `name` from a file stem: every character outside `[A-Za-z0-9_.-]` and a leading
+/// `.` or `-` become `_`, cut to [`MAX_NAME_LEN`] characters.
+fn name_from_stem(stem: &str) -> String {
+    let mut n: String = stem
+        .chars()
+        .take(MAX_NAME_LEN)
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "_.-".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if n.starts_with(['.', '-']) {
+        n.replace_range(..1, "_");
+    }
+    if n.is_empty() {
+        "scenario".into()
+    } else {
+        n
     }
 }
 
@@ -483,7 +570,7 @@ impl Scenario {
         if scn.name.is_empty() {
             scn.name = Path::new(file)
                 .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
+                .map(|s| name_from_stem(&s.to_string_lossy()))
                 .unwrap_or_else(|| "scenario".into());
         }
         scn.validate(file)?;
@@ -572,7 +659,7 @@ impl Scenario {
         (self.duration_s / self.dt_s).round() as usize
     }
 
-    /// Start of the analysis window (s).
+    /// Start of the analysis window (s): `analysis.from_s`, or half the run when negative.
     pub fn analysis_from_s(&self) -> f64 {
         if self.analysis.from_s < 0.0 {
             0.5 * self.duration_s
@@ -581,10 +668,35 @@ impl Scenario {
         }
     }
 
+    /// Latest allowed `analysis.from_s` (s): the window keeps at least min(1 s, half the run).
+    pub fn analysis_from_max_s(&self) -> f64 {
+        self.duration_s - (0.5 * self.duration_s).min(1.0)
+    }
+
+    /// Start of the window of `max_heading_error_deg` (s): `analysis.heading_from_s`, or 3 s when
+    /// negative (for a run shorter than 3 s that is past its end: the last sample is used).
+    pub fn heading_from_s(&self) -> f64 {
+        if self.analysis.heading_from_s < 0.0 {
+            3.0
+        } else {
+            self.analysis.heading_from_s
+        }
+    }
+
     /// Check every range; the error names the file, the key path and the allowed range.
     /// Sections are checked in file order; the first bad key is reported.
     pub fn validate(&self, file: &str) -> Result<(), ScenarioError> {
         let c = Checks { file };
+        if !is_safe_name(&self.name) {
+            return Err(c.err(
+                "name",
+                format!("{:?}", self.name),
+                &format!(
+                    "1 to {MAX_NAME_LEN} characters of A-Z a-z 0-9 _ . - \
+                     (not starting with . or -): it names the run folder"
+                ),
+            ));
+        }
         c.range("dt_s", self.dt_s, 1e-4, 0.01)?;
         c.range("duration_s", self.duration_s, self.dt_s * 10.0, 3600.0)
             .map_err(|_| {
@@ -618,6 +730,62 @@ impl Scenario {
                 1,
                 cpg::params::MAX_NEURONS_PER_ENSEMBLE,
             )?;
+        }
+        self.check_build_memory(&c, &params)
+    }
+
+    /// The spiking networks this scenario builds (`cpg.neurons_per_ensemble` for the spiking
+    /// model, each `sweep.neurons_per_ensemble[i]`) must fit in the memory available now: the
+    /// build's estimate (`nef::builder::estimate_build_bytes`, one decoder solve per core at a
+    /// time) against `MemAvailable` of `/proc/meminfo` (no check where that cannot be read).
+    fn check_build_memory(&self, c: &Checks, params: &CpgParams) -> Result<(), ScenarioError> {
+        let mut counts = Vec::new();
+        if self.cpg.model == CpgModel::Spiking {
+            counts.push((
+                "cpg.neurons_per_ensemble".to_string(),
+                self.cpg.neurons_per_ensemble,
+            ));
+        }
+        for (i, n) in self.sweep.neurons_per_ensemble.iter().enumerate() {
+            counts.push((format!("sweep.neurons_per_ensemble[{i}]"), *n));
+        }
+        let Some(largest) = counts.iter().map(|(_, n)| *n).max() else {
+            return Ok(());
+        };
+        // Small networks need no estimate (the CPG at 2000 neurons per ensemble: ~0.2 GiB).
+        if largest <= 2000 {
+            return Ok(());
+        }
+        let Some(available) = nef::builder::available_memory_bytes() else {
+            return Ok(());
+        };
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        for (key, n) in counts {
+            let mut p = params.clone();
+            p.network.neurons_per_ensemble = n;
+            let net = cpg::build_network(&p, &cpg::NetworkOptions::default()).map_err(|e| {
+                ScenarioError::Schema {
+                    file: c.file.to_string(),
+                    key: key.clone(),
+                    message: e.to_string(),
+                }
+            })?;
+            let needed = nef::builder::estimate_build_bytes(&net.network, threads);
+            if needed > available {
+                let gib = |b: u64| b as f64 / (1u64 << 30) as f64;
+                return Err(c.err(
+                    &key,
+                    n.to_string(),
+                    &format!(
+                        "a count whose network fits in memory: {n} neurons per ensemble need \
+                         about {:.1} GiB to build (estimated: {threads} decoder solves at a time, \
+                         each an eval-points × neurons activity matrix and a neurons² Gram \
+                         matrix), {:.1} GiB is available",
+                        gib(needed),
+                        gib(available)
+                    ),
+                ));
+            }
         }
         Ok(())
     }
@@ -747,20 +915,29 @@ impl Scenario {
 
     /// `[analysis]`: the windows of the headline numbers.
     fn check_analysis(&self, c: &Checks) -> Result<(), ScenarioError> {
-        if self.analysis.from_s >= 0.0 {
-            c.range(
+        let a = &self.analysis;
+        let from_max = self.analysis_from_max_s();
+        if !(a.from_s.is_finite() && a.from_s <= from_max) {
+            return Err(c.err(
                 "analysis.from_s",
-                self.analysis.from_s,
-                0.0,
-                self.duration_s - 10.0 * self.dt_s,
-            )?;
+                a.from_s.to_string(),
+                &format!(
+                    "a time in [0, duration_s − min(1 s, duration_s / 2) = {from_max}] s, so the \
+                     window keeps at least 1 s (half of a shorter run), or negative for half the run"
+                ),
+            ));
         }
-        c.range(
-            "analysis.heading_from_s",
-            self.analysis.heading_from_s,
-            0.0,
-            3600.0,
-        )?;
+        if !(a.heading_from_s.is_finite() && a.heading_from_s <= self.duration_s) {
+            return Err(c.err(
+                "analysis.heading_from_s",
+                a.heading_from_s.to_string(),
+                &format!(
+                    "a time in [0, duration_s = {}] s, or negative for 3 s (the last sample of a \
+                     shorter run)",
+                    self.duration_s
+                ),
+            ));
+        }
         c.range(
             "analysis.phase_settle_s",
             self.analysis.phase_settle_s,
@@ -778,7 +955,23 @@ impl Scenario {
     /// `[output]`: sampling, GIF, snapshots, raster.
     fn check_output(&self, c: &Checks, n_osc: usize) -> Result<(), ScenarioError> {
         let o = &self.output;
-        c.range("output.sample_dt_s", o.sample_dt_s, self.dt_s, 1.0)?;
+        c.range(
+            "output.sample_dt_s",
+            o.sample_dt_s,
+            self.dt_s,
+            self.duration_s.min(1.0),
+        )
+        .map_err(|_| {
+            c.err(
+                "output.sample_dt_s",
+                o.sample_dt_s.to_string(),
+                &format!(
+                    "a number in [dt_s = {}, min(1, duration_s) = {}] s (at least one sample)",
+                    self.dt_s,
+                    self.duration_s.min(1.0)
+                ),
+            )
+        })?;
         c.range("output.gif_fps", o.gif_fps, 1.0, 50.0)?;
         c.range("output.gif_speed", o.gif_speed, 0.1, 100.0)?;
         c.count("output.gif_width_px", o.gif_width_px as usize, 160, 1920)?;
@@ -789,13 +982,15 @@ impl Scenario {
             10.0,
         )?;
         c.count("output.snapshot_count", o.snapshot_count, 1, 32)?;
-        if o.snapshot_start_s >= 0.0 {
-            c.range(
+        if !(o.snapshot_start_s.is_finite() && o.snapshot_start_s <= self.duration_s) {
+            return Err(c.err(
                 "output.snapshot_start_s",
-                o.snapshot_start_s,
-                0.0,
-                self.duration_s,
-            )?;
+                o.snapshot_start_s.to_string(),
+                &format!(
+                    "a time in [0, duration_s = {}] s, or negative for the last snapshots",
+                    self.duration_s
+                ),
+            ));
         }
         c.count(
             "output.raster_oscillator",

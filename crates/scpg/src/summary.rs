@@ -9,6 +9,8 @@
 //!   ±13° in straight swimming); `final_heading_error_deg` = |e(end)|,
 //!   `max_heading_error_deg` = max |e| over [t_h, end];
 //! * `frequency_hz`: mean dominant frequency of the joint targets Ψ over [t_a, end] (`cpg::metrics`);
+//!   null when there is no gait report, `gait_note` says why (e.g. the CPG does not oscillate:
+//!   `cpg::metrics::MetricsError::NoGait`, docs/cpg.md §8);
 //! * `realtime_factor` = simulated time / wall time of the loop (> 1: faster than real time).
 
 use crate::scenario::Scenario;
@@ -76,8 +78,10 @@ pub struct PhaseSummary {
     pub to_s: f64,
     /// Scheduled drives.
     pub drives: DrivePair,
-    /// Joint-target frequency (Hz).
+    /// Joint-target frequency (Hz); null when the phase has no gait report (see `gait_note`).
     pub frequency_hz: Option<f64>,
+    /// Why the phase's gait metrics are null (e.g. the CPG does not oscillate); null otherwise.
+    pub gait_note: Option<String>,
     /// Mean over joints of the fitted Ψ amplitude (rad).
     pub psi_amplitude_rad: Option<f64>,
     /// Mean over joints of the fitted Ψ mean (rad).
@@ -196,12 +200,15 @@ pub struct Summary {
     pub final_heading_error_deg: Option<f64>,
     /// max |heading error| over [heading_from_s, end] (deg).
     pub max_heading_error_deg: Option<f64>,
-    /// Joint-target frequency over the window (Hz).
+    /// Joint-target frequency over the window (Hz); null when `gait` is (see `gait_note`).
     pub frequency_hz: Option<f64>,
     /// Mean commanded drives over the window.
     pub drives_mean: Option<DrivePair>,
-    /// Gait metrics over the window.
+    /// Gait metrics over the window; null when there is no gait (see `gait_note`).
     pub gait: Option<GaitReport>,
+    /// Why `gait` and `frequency_hz` are null (e.g. "the CPG does not oscillate: …", or a window
+    /// too short); null when they are reported.
+    pub gait_note: Option<String>,
     /// Swim metrics over the window.
     pub swim: Option<SwimMetrics>,
     /// Metrics per constant-drive phase (when the schedule changes the drives).
@@ -216,6 +223,14 @@ pub struct Summary {
     pub notes: Vec<String>,
     /// Files in the run folder.
     pub files: Vec<String>,
+}
+
+/// A metric's value, or `None` and its error as the note that says why.
+fn split<T>(r: Result<T, metrics::MetricsError>) -> (Option<T>, Option<String>) {
+    match r {
+        Ok(v) => (Some(v), None),
+        Err(e) => (None, Some(e.to_string())),
+    }
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -254,7 +269,7 @@ fn phases(rec: &RunRecord, scn: &Scenario, end_s: f64) -> Vec<PhaseSummary> {
         if t1 - from < 1.0 {
             continue;
         }
-        let g = metrics::gait_report(&rec.trace, from, t1).ok();
+        let (g, gait_note) = split(metrics::gait_report(&rec.trace, from, t1));
         let sw = rec
             .body
             .as_ref()
@@ -274,6 +289,7 @@ fn phases(rec: &RunRecord, scn: &Scenario, end_s: f64) -> Vec<PhaseSummary> {
             to_s: t1,
             drives: DrivePair { left: l, right: r },
             frequency_hz: g.as_ref().map(|g| g.frequency_hz),
+            gait_note,
             psi_amplitude_rad: g.as_ref().map(|g| mean(&g.psi_amplitude_rad)),
             psi_mean_rad: g.as_ref().map(|g| mean(&g.psi_mean_rad)),
             x_hat_amplitude_left: g.as_ref().map(|g| side(g, 0)),
@@ -389,20 +405,40 @@ pub fn perturbation_summary(
 pub fn summarize(out: &RunOutcome, scn: &Scenario) -> Summary {
     let rec = &out.record;
     let simulated_s = out.steps as f64 * scn.dt_s;
-    // An interrupted run that never reached the window is analysed over its second half.
-    let t_a = if scn.analysis_from_s() < simulated_s - 1.0 {
+    let mut notes = Vec::new();
+    // A run that reached its end is analysed from `analysis.from_s` (validated: the window keeps
+    // at least min(1 s, half the run)); an interrupted run that stopped less than 1 s after the
+    // window's start is analysed over its second half, and the note says so. (The default,
+    // half the run, is kept as it was: half of the simulated time when that is under 2 s.)
+    let reached_end = out.steps >= scn.n_steps() as u64;
+    let t_a = if scn.analysis.from_s >= 0.0 && reached_end {
+        scn.analysis.from_s
+    } else if scn.analysis_from_s() < simulated_s - 1.0 {
         scn.analysis_from_s()
     } else {
+        if scn.analysis.from_s >= 0.0 {
+            notes.push(format!(
+                "analysis window: from {} s (half the {} s simulated) instead of analysis.from_s \
+                 = {} s: the run stopped less than 1 s after it",
+                0.5 * simulated_s,
+                simulated_s,
+                scn.analysis.from_s
+            ));
+        }
         0.5 * simulated_s
     };
-    let gait = metrics::gait_report(&rec.trace, t_a, simulated_s + scn.dt_s).ok();
+    let (gait, gait_note) = split(metrics::gait_report(
+        &rec.trace,
+        t_a,
+        simulated_s + scn.dt_s,
+    ));
     let swim = rec
         .body
         .as_ref()
         .and_then(|b| b.swim.metrics(t_a, simulated_s + scn.dt_s).ok());
     let (final_err, max_err) = match heading_error(rec, scn) {
         Some((t, e)) if !e.is_empty() => {
-            let lo = t.partition_point(|&x| x < scn.analysis.heading_from_s);
+            let lo = t.partition_point(|&x| x < scn.heading_from_s());
             let m = e[lo.min(e.len() - 1)..]
                 .iter()
                 .map(|v| v.abs())
@@ -429,7 +465,6 @@ pub fn summarize(out: &RunOutcome, scn: &Scenario) -> Summary {
                 .collect::<Vec<_>>(),
         ),
     });
-    let mut notes = Vec::new();
     if rec.spikes.is_none() {
         notes.push("spike_raster: not written: the maths CPG has no spikes".to_string());
     }
@@ -470,6 +505,7 @@ pub fn summarize(out: &RunOutcome, scn: &Scenario) -> Summary {
         frequency_hz: gait.as_ref().map(|g| g.frequency_hz),
         drives_mean,
         gait,
+        gait_note,
         swim,
         phases: phases(rec, scn, simulated_s),
         zones: zones(rec, scn),
