@@ -109,6 +109,7 @@ fn real_main(args: &Args) -> Result<(), String> {
                 progress: Some(Arc::new(move |k, _| {
                     s2.store(k, Ordering::Relaxed);
                 })),
+                cancel: None,
             },
         }),
         ..Default::default()

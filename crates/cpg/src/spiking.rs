@@ -45,6 +45,7 @@ impl BackendChoice {
             build: nef::BuildOptions {
                 cache,
                 progress: None,
+                cancel: None,
             },
         })
     }

@@ -195,6 +195,7 @@ fn spiking_drive_populations_decode_the_drive_maps() {
         build: nef::BuildOptions {
             cache: CachePolicy::Disabled,
             progress: None,
+            cancel: None,
         },
     };
     let mut sim = nef::Simulator::with_options(&net.network, DT, 0, opts).unwrap();

@@ -82,6 +82,7 @@ fn main() {
             build: BuildOptions {
                 cache,
                 progress: None,
+                cancel: None,
             },
         },
     )

@@ -82,6 +82,10 @@ pub enum BuildError {
         /// The operating system's or rayon's reason.
         reason: String,
     },
+    /// The build was cancelled through [`crate::BuildOptions::cancel`] (checked before each
+    /// ensemble's decoder solve and between its phases).
+    #[error("build cancelled")]
+    Cancelled,
     /// The simulator's stepping threads could not be started.
     #[error("could not start {helpers} stepping threads (of {threads}): {reason}")]
     ThreadTeam {

@@ -221,6 +221,7 @@ fn decoder_cache_serves_identical_decoders_and_survives_corruption() {
         build: BuildOptions {
             cache: c,
             progress: None,
+            cancel: None,
         },
     };
     let weights = |m: &Model| -> Vec<Vec<f64>> {

@@ -155,6 +155,7 @@ fn decoders_match_nengo_for_identical_activities() {
         &BuildOptions {
             cache: CachePolicy::Disabled,
             progress: None,
+            cancel: None,
         },
     )
     .unwrap();

@@ -61,6 +61,7 @@ fn main() {
     let build = BuildOptions {
         cache: CachePolicy::FromEnv,
         progress: None,
+        cancel: None,
     };
     let mut out = json!({
         "network": "cpg_standin (38 ensembles x 4-D)",

@@ -51,6 +51,7 @@ fn main() {
     let build = BuildOptions {
         cache: CachePolicy::FromEnv,
         progress: None,
+        cancel: None,
     };
     let (net, probes) = neuromorphic::standin::cpg_standin(n, tau, true);
     let factories = [

@@ -254,6 +254,7 @@ pub fn split(
             build: BuildOptions {
                 cache: CachePolicy::Disabled,
                 progress: None,
+                cancel: None,
             },
         },
     )?;

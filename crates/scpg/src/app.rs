@@ -1,10 +1,13 @@
 //! One run of a scenario into its run folder: resolved scenario, summary, time series, plots,
-//! animation. Every file is written atomically; `summary.json` is written right after the loop
-//! (so even an interrupted or failed run has one) and rewritten at the end with the file list.
+//! animation. Every file is written atomically. `summary.json` is written when the run starts
+//! (`complete: false`, `stop_reason: "running"`: a folder left so was killed), again after the
+//! loop and its sub-runs (still incomplete until every file is written), and at the end with
+//! the file list. `complete: true` only when the loop, every sub-run (the unperturbed
+//! reference, the sweep's runs) and every file are complete.
 
-use crate::output::{write_bytes, write_csv, write_npz};
+use crate::output::{write_bytes, write_csv, write_npz, FileWrite};
 use crate::scenario::{CpgModel, Scenario};
-use crate::sim::{self, NoProgress, Progress, RunOutcome};
+use crate::sim::{self, NoProgress, Progress, RunOutcome, StopReason};
 use crate::summary::{self, Summary, SweepEntry};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
@@ -58,24 +61,66 @@ fn write_summary(dir: &Path, s: &Summary) -> Result<()> {
     write_bytes(&dir.join("summary.json"), text.as_bytes())
 }
 
-/// Run the neuron-count sweep: each count as an isolated spiking CPG compared with the maths model.
+/// The run-level reason of a sub-run that did not finish: interrupted stays interrupted, any
+/// other reason is named with the sub-run.
+fn sub_run_reason(run: &str, reason: StopReason) -> StopReason {
+    match reason {
+        StopReason::Interrupted => StopReason::Interrupted,
+        reason => StopReason::SubRun {
+            run: run.to_string(),
+            reason: Box::new(reason),
+        },
+    }
+}
+
+/// A sub-run: its outcome, or the reason it did not start (a build error).
+fn sub_run(
+    run: &str,
+    r: Result<RunOutcome, sim::SimError>,
+) -> std::result::Result<RunOutcome, StopReason> {
+    r.map_err(|e| {
+        sub_run_reason(
+            run,
+            StopReason::BuildFailed {
+                message: e.to_string(),
+            },
+        )
+    })
+}
+
+/// Run the neuron-count sweep: each count as an isolated spiking CPG compared with the maths
+/// model. Returns the entries of the runs made and, when one of them (or the maths reference)
+/// did not finish, why: the sweep then stops there.
 fn sweep(
     scn: &Scenario,
     file: &str,
     stop: &AtomicBool,
     progress: &mut dyn Progress,
-) -> Result<Vec<SweepEntry>> {
+) -> (Vec<SweepEntry>, Option<StopReason>) {
     let mut maths = scn.clone();
     maths.cpg.model = CpgModel::Maths;
     maths.body.enabled = false;
     maths.control.enabled = false;
-    let reference = sim::run(&maths, file, stop, &mut NoProgress)?;
     let mut out = Vec::new();
+    let run = "sweep reference run (maths)";
+    let reference = match sub_run(run, sim::run(&maths, file, stop, &mut NoProgress)) {
+        Ok(r) if r.complete => r,
+        Ok(r) => return (out, Some(sub_run_reason(run, r.stop_reason))),
+        Err(reason) => return (out, Some(reason)),
+    };
     for &n in &scn.sweep.neurons_per_ensemble {
         let mut s = maths.clone();
         s.cpg.model = scn.cpg.model;
         s.cpg.neurons_per_ensemble = n;
-        let o = sim::run(&s, file, stop, progress)?;
+        let run = format!("sweep run at {n} neurons per ensemble");
+        let o = match sub_run(&run, sim::run(&s, file, stop, progress)) {
+            Ok(o) => o,
+            Err(reason) => return (out, Some(reason)),
+        };
+        if !o.complete {
+            // What an unfinished point recorded is not compared: no entry for it.
+            return (out, Some(sub_run_reason(&run, o.stop_reason)));
+        }
         let t_a = s.analysis_from_s();
         let r = o.record.trace.range(t_a, f64::INFINITY);
         let mut nrmse = Vec::new();
@@ -106,47 +151,47 @@ fn sweep(
             build_s: o.build_s,
             run_s: o.run_s,
         });
-        if !o.complete {
-            break;
-        }
     }
-    Ok(out)
+    (out, None)
 }
 
-/// Run `scn` (read from `file`) into `dir`: create the folder, simulate, write every output.
-/// A run stopped by `stop` or by a simulation error still writes everything it has and reports
-/// `complete = false` in its summary; the caller decides the exit status from `outcome`.
-pub fn execute(
-    scn: &Scenario,
-    file: &str,
-    dir: &Path,
-    stop: &AtomicBool,
-    progress: &mut dyn Progress,
-) -> Result<RunReport> {
-    if dir.exists() && std::fs::read_dir(dir)?.next().is_some() {
-        anyhow::bail!("output folder {} exists and is not empty", dir.display());
+/// Make the run folder: new, or an existing empty folder. Errors name the folder.
+fn prepare_dir(dir: &Path) -> Result<()> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            anyhow::bail!("output folder {} exists and is not a folder", dir.display());
+        }
+        let mut entries = std::fs::read_dir(dir)
+            .with_context(|| format!("reading output folder {}", dir.display()))?;
+        if entries.next().is_some() {
+            anyhow::bail!("output folder {} exists and is not empty", dir.display());
+        }
+        return Ok(());
     }
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let resolved = scn.resolved_toml(file)?;
-    write_bytes(
-        &dir.join("scenario.toml"),
-        format!("# Resolved scenario (every default filled in) from {file}\n{resolved}").as_bytes(),
-    )?;
-    let outcome = sim::run(scn, file, stop, progress)?;
-    let mut summary = summary::summarize(&outcome, scn);
-    if !scn.perturbation.is_empty() && outcome.complete {
-        let reference = sim::run_with(scn, file, false, stop, &mut NoProgress)?;
-        summary.perturbation =
-            summary::perturbation_summary(&outcome.record, &reference.record, scn);
-    }
-    if !scn.sweep.neurons_per_ensemble.is_empty() && outcome.complete {
-        summary.sweep = sweep(scn, file, stop, progress)?;
-    }
-    let mut files = vec!["scenario.toml".to_string(), "summary.json".to_string()];
-    summary.files = files.clone();
-    write_summary(dir, &summary)?;
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("creating output folder {}", dir.display()))
+}
 
-    let rec = &outcome.record;
+/// The reason of a failed write: the file (relative to the run folder) and the cause.
+fn write_failure(dir: &Path, e: &anyhow::Error) -> StopReason {
+    let file = e.downcast_ref::<FileWrite>().map_or_else(
+        || "the run folder".to_string(),
+        |f| f.0.strip_prefix(dir).unwrap_or(&f.0).display().to_string(),
+    );
+    StopReason::WriteFailed {
+        file,
+        message: e.root_cause().to_string(),
+    }
+}
+
+/// The data files: time series, plots, animation; `files` grows by each file written.
+fn write_data(
+    dir: &Path,
+    scn: &Scenario,
+    rec: &sim::RunRecord,
+    files: &mut Vec<String>,
+    progress: &mut dyn Progress,
+) -> Result<()> {
     let steps = 2
         + usize::from(scn.output.plots)
         + 2 * usize::from(scn.output.animation && rec.body.is_some());
@@ -175,8 +220,91 @@ pub fn execute(
         progress.update(done, None);
     }
     progress.end();
+    Ok(())
+}
+
+/// Run `scn` (read from `file`) into `dir`: create the folder, simulate, write every output.
+///
+/// The summary's `complete` is true only when the loop, every sub-run and every file are
+/// complete; otherwise `stop_reason` says why (`interrupted`, a loop or sub-run error, a build
+/// error, or `error: writing <file>: …`). A run stopped by `stop`, a simulation error or a
+/// failed write still writes what it can and returns the report; the caller decides the exit
+/// status from `summary.stop_reason`. Errors are returned when nothing could be run (the
+/// folder, the scenario, the build) or the final summary could not be written; the folder
+/// then holds the last summary that could be written (`complete: false`).
+pub fn execute(
+    scn: &Scenario,
+    file: &str,
+    dir: &Path,
+    stop: &AtomicBool,
+    progress: &mut dyn Progress,
+) -> Result<RunReport> {
+    prepare_dir(dir)?;
+    let resolved = scn.resolved_toml(file)?;
+    write_bytes(
+        &dir.join("scenario.toml"),
+        format!("# Resolved scenario (every default filled in) from {file}\n{resolved}").as_bytes(),
+    )?;
+    let mut files = vec!["scenario.toml".to_string(), "summary.json".to_string()];
+    let mut running = summary::summarize(&RunOutcome::empty(scn, file, StopReason::Running)?, scn);
+    running.files = files.clone();
+    write_summary(dir, &running)?;
+
+    let outcome = match sim::run(scn, file, stop, progress) {
+        Ok(o) => o,
+        Err(e) => {
+            running.stop_reason = StopReason::BuildFailed {
+                message: e.to_string(),
+            };
+            // Best effort: the build error is what the caller reports.
+            let _ = write_summary(dir, &running);
+            return Err(e.into());
+        }
+    };
+    let mut summary = summary::summarize(&outcome, scn);
+    let mut reason = outcome.stop_reason.clone();
+    if !scn.perturbation.is_empty() && reason.is_finished() {
+        let run = "reference run (unperturbed)";
+        match sub_run(run, sim::run_with(scn, file, false, stop, &mut NoProgress)) {
+            Ok(reference) if reference.complete => {
+                summary.perturbation =
+                    summary::perturbation_summary(&outcome.record, &reference.record, scn);
+            }
+            Ok(reference) => reason = sub_run_reason(run, reference.stop_reason),
+            Err(r) => reason = r,
+        }
+    }
+    if !scn.sweep.neurons_per_ensemble.is_empty() && reason.is_finished() {
+        let (entries, r) = sweep(scn, file, stop, progress);
+        summary.sweep = entries;
+        if let Some(r) = r {
+            reason = r;
+        }
+    }
+    // Incomplete until every file is written.
+    summary.complete = false;
+    summary.stop_reason = if reason.is_finished() {
+        StopReason::Running
+    } else {
+        reason.clone()
+    };
+    summary.files = files.clone();
+    let written = write_summary(dir, &summary)
+        .and_then(|()| write_data(dir, scn, &outcome.record, &mut files, progress));
+    if let Err(e) = written {
+        progress.end();
+        reason = write_failure(dir, &e);
+    }
+    summary.complete = reason.is_finished();
+    summary.stop_reason = reason;
     summary.files = files;
-    write_summary(dir, &summary)?;
+    write_summary(dir, &summary).with_context(|| {
+        if summary.complete {
+            "the run finished".to_string()
+        } else {
+            format!("run stopped: {}", summary.stop_reason)
+        }
+    })?;
     Ok(RunReport {
         dir: dir.to_path_buf(),
         summary,

@@ -229,6 +229,24 @@ fn map_cmd(
     Ok(0)
 }
 
+/// SIGINT (Ctrl-C), SIGTERM and SIGHUP set `stop`: the run stops after the current step (or
+/// decoder solve of the build) and writes what it recorded, then exits with status 130. A
+/// second signal exits at once with status 130, removing the temporary files being written;
+/// the folder keeps its last whole summary (`complete: false`).
+fn install_stop_handler(stop: Arc<AtomicBool>) -> Result<()> {
+    ctrlc::set_handler(move || {
+        if stop.swap(true, Ordering::SeqCst) {
+            let _lock = scpg::output::remove_temporary_files();
+            eprintln!("\nsecond interrupt: exiting immediately");
+            std::process::exit(130);
+        }
+        eprintln!(
+            "\ninterrupt: stopping after this step; writing what was recorded (again to abort)"
+        );
+    })
+    .context("installing the handler of SIGINT, SIGTERM and SIGHUP")
+}
+
 fn run_cmd(
     scenario: Option<String>,
     set: Vec<String>,
@@ -243,17 +261,7 @@ fn run_cmd(
     }
     let (scn, file) = load(&name, &set)?;
     let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || {
-            if stop.swap(true, Ordering::SeqCst) {
-                eprintln!("\nsecond Ctrl-C: exiting immediately");
-                std::process::exit(130);
-            }
-            eprintln!("\nCtrl-C: stopping after this step; writing what was recorded (press again to abort)");
-        })
-        .context("installing the Ctrl-C handler")?;
-    }
+    install_stop_handler(stop.clone())?;
     let dir = out.unwrap_or_else(|| app::default_run_dir(Path::new("runs"), &scn.name));
     let mut bar = Bar::new(quiet, scn.duration_s);
     let report = app::execute(&scn, &file, &dir, &stop, &mut bar)?;
@@ -272,16 +280,13 @@ fn run_cmd(
         f(s.frequency_hz),
         report.dir.display()
     ));
-    match &report.outcome.stop_reason {
+    match &s.stop_reason {
         StopReason::Finished => Ok(0),
         StopReason::Interrupted => {
             eprintln!("interrupted: the run folder holds what was recorded (complete = false)");
             Ok(130)
         }
-        StopReason::Error { .. } => bail!(
-            "run stopped: {} (the run folder holds what was recorded)",
-            s.stop_reason
-        ),
+        reason => bail!("run stopped: {reason} (the run folder holds what was recorded)"),
     }
 }
 

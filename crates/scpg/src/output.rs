@@ -8,29 +8,110 @@ use anyhow::{Context, Result};
 use npyz::WriterBuilder;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// Temporary files being written now (created, not yet renamed or removed): what
+/// [`remove_temporary_files`] deletes when the process must exit at once (a second Ctrl-C).
+static TEMPORARY_FILES: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+fn temporary_files() -> std::sync::MutexGuard<'static, Vec<PathBuf>> {
+    // A panic while the lock was held cannot leave the list inconsistent (push / retain only).
+    TEMPORARY_FILES
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// Held by [`remove_temporary_files`]: while it lives no temporary file is created or renamed.
+pub struct TemporaryFilesLock(#[allow(dead_code)] std::sync::MutexGuard<'static, Vec<PathBuf>>);
+
+/// Remove every temporary file now being written, and keep new ones from being created until
+/// the process exits: for a handler that ends the process at once (it calls
+/// `std::process::exit` while the returned lock is alive). Files already renamed are whole.
+pub fn remove_temporary_files() -> TemporaryFilesLock {
+    let mut list = temporary_files();
+    for tmp in list.drain(..) {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    TemporaryFilesLock(list)
+}
+
+/// A temporary file of [`write_atomic`]: removed when dropped unless it was renamed.
+struct Temporary {
+    path: PathBuf,
+    renamed: bool,
+}
+
+impl Temporary {
+    /// Create `path` (registered, so an immediate exit removes it).
+    fn create(path: PathBuf) -> Result<(Self, std::fs::File)> {
+        let mut list = temporary_files();
+        let f =
+            std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+        list.push(path.clone());
+        Ok((
+            Temporary {
+                path,
+                renamed: false,
+            },
+            f,
+        ))
+    }
+
+    /// Rename onto `target`.
+    fn rename(mut self, target: &Path) -> Result<()> {
+        let mut list = temporary_files();
+        std::fs::rename(&self.path, target)
+            .with_context(|| format!("renaming {} to {}", self.path.display(), target.display()))?;
+        self.renamed = true;
+        list.retain(|p| p != &self.path);
+        Ok(())
+    }
+}
+
+impl Drop for Temporary {
+    fn drop(&mut self) {
+        if !self.renamed {
+            let mut list = temporary_files();
+            let _ = std::fs::remove_file(&self.path);
+            list.retain(|p| p != &self.path);
+        }
+    }
+}
+
+/// The context of every [`write_atomic`] error: the file that could not be written (find it
+/// with `anyhow::Error::downcast_ref::<FileWrite>()`).
+#[derive(Debug, Clone)]
+pub struct FileWrite(pub PathBuf);
+
+impl std::fmt::Display for FileWrite {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "writing {}", self.0.display())
+    }
+}
 
 /// Write a file atomically: the bytes go to `.<name>.tmp` beside it, which is then renamed, so
-/// the file is either absent or whole.
+/// the file is either absent or whole. On any error (e.g. a full disk) the temporary file is
+/// removed and the error's context is [`FileWrite`] naming `path`.
 pub fn write_atomic(path: &Path, write: impl FnOnce(&mut dyn Write) -> Result<()>) -> Result<()> {
+    write_through_temporary(path, write).context(FileWrite(path.to_path_buf()))
+}
+
+/// [`write_atomic`] without its context.
+fn write_through_temporary(
+    path: &Path,
+    write: impl FnOnce(&mut dyn Write) -> Result<()>,
+) -> Result<()> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let name = path
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "file".into());
-    let tmp: PathBuf = dir.join(format!(".{name}.tmp"));
-    {
-        let f =
-            std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        let mut w = std::io::BufWriter::new(f);
-        write(&mut w).with_context(|| format!("writing {}", path.display()))?;
-        w.flush()?;
-        w.into_inner()
-            .map_err(|e| anyhow::anyhow!("flushing {}: {e}", path.display()))?
-            .sync_all()?;
-    }
-    std::fs::rename(&tmp, path)
-        .with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
-    Ok(())
+    let (tmp, f) = Temporary::create(dir.join(format!(".{name}.tmp")))?;
+    let mut w = std::io::BufWriter::new(f);
+    write(&mut w)?;
+    w.flush()?;
+    w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+    tmp.rename(path)
 }
 
 /// Write bytes atomically.

@@ -10,8 +10,9 @@
 //!    step of latency, as in the NRP);
 //! 4. the head yaw enters the controller's 0.5 s window.
 //!
-//! A stop flag (Ctrl-C) ends the loop cleanly between steps; a CPG or body error ends it too. In
-//! both cases what was recorded so far is kept and the run is marked incomplete.
+//! A stop flag (Ctrl-C, SIGTERM) ends the loop cleanly between steps, or a spiking build between
+//! the phases of its decoder solves; a CPG or body error ends it too. In both cases what was
+//! recorded so far is kept and the run is marked incomplete.
 
 use crate::control::HeadingController;
 use crate::scenario::{BackendKind, CpgModel, InitialKind, Scenario, ScenarioError};
@@ -42,6 +43,9 @@ pub enum SimError {
     /// The body could not be built.
     #[error("cannot build the body: {0}")]
     Body(#[from] swim::SwimError),
+    /// The stop flag was set during the build (the run then ends as interrupted).
+    #[error("interrupted during the build")]
+    Cancelled,
 }
 
 /// Which part of the closed loop failed.
@@ -62,14 +66,40 @@ impl fmt::Display for LoopPart {
     }
 }
 
-/// Why the closed loop ended. Shown (and written to `summary.json`) as `finished`,
-/// `interrupted` or `error: <part> at step <k> (t = <t> s): <message>`.
+/// Why a run ended (the closed loop's, or the whole run folder's in the summary). Shown (and
+/// written to `summary.json`) as `finished`, `interrupted`, `running`,
+/// `error: <part> at step <k> (t = <t> s): <message>`, `error: build: <message>`,
+/// `error: writing <file>: <message>` or `error: <sub-run>: <its reason without "error: ">`.
 #[derive(Debug, Clone, PartialEq)]
 pub enum StopReason {
-    /// Every scheduled step ran.
+    /// Every scheduled step ran (and, for a run folder, every sub-run and file is complete).
     Finished,
-    /// The stop flag (Ctrl-C) ended the loop between steps.
+    /// The stop flag (Ctrl-C, SIGTERM, SIGHUP) ended the loop between steps or the build.
     Interrupted,
+    /// The run has started and not ended: the summary a run folder holds while it runs (a
+    /// folder left so was killed before it could write its final summary).
+    Running,
+    /// The brain or the body could not be built.
+    BuildFailed {
+        /// The build error.
+        message: String,
+    },
+    /// A file of the run folder could not be written (e.g. a full disk); the files listed in
+    /// the summary are whole, no temporary file is left.
+    WriteFailed {
+        /// The file, relative to the run folder.
+        file: String,
+        /// The error.
+        message: String,
+    },
+    /// A sub-run of the scenario (the unperturbed reference, a sweep point) failed; the main
+    /// run's record is kept. (An interrupted sub-run makes the run `Interrupted`.)
+    SubRun {
+        /// Which sub-run, e.g. `reference run (unperturbed)`.
+        run: String,
+        /// Why it failed.
+        reason: Box<StopReason>,
+    },
     /// A step failed; what was recorded before it is kept.
     Error {
         /// The part whose step failed.
@@ -88,6 +118,16 @@ impl fmt::Display for StopReason {
         match self {
             StopReason::Finished => f.write_str("finished"),
             StopReason::Interrupted => f.write_str("interrupted"),
+            StopReason::Running => f.write_str("running"),
+            StopReason::BuildFailed { message } => write!(f, "error: build: {message}"),
+            StopReason::WriteFailed { file, message } => {
+                write!(f, "error: writing {file}: {message}")
+            }
+            StopReason::SubRun { run, reason } => {
+                let inner = reason.to_string();
+                let inner = inner.strip_prefix("error: ").unwrap_or(&inner);
+                write!(f, "error: {run}: {inner}")
+            }
             StopReason::Error {
                 part,
                 step,
@@ -98,6 +138,13 @@ impl fmt::Display for StopReason {
                 "error: {part} at step {step} (t = {time_s:.3} s): {message}"
             ),
         }
+    }
+}
+
+impl StopReason {
+    /// True only for [`StopReason::Finished`].
+    pub fn is_finished(&self) -> bool {
+        matches!(self, StopReason::Finished)
     }
 }
 
@@ -118,6 +165,14 @@ pub enum CpgBackend {
 }
 
 impl CpgBackend {
+    /// The implementation a scenario's `cpg.model` and `cpg.backend` choose.
+    pub fn of(scn: &Scenario) -> Self {
+        match scn.cpg.model {
+            CpgModel::Maths => CpgBackend::MathsRk4,
+            CpgModel::Spiking => CpgBackend::Spiking(scn.cpg.backend),
+        }
+    }
+
     /// The name used in summaries.
     pub fn name(self) -> &'static str {
         match self {
@@ -232,6 +287,32 @@ pub struct RunOutcome {
     pub stop_reason: StopReason,
 }
 
+impl RunOutcome {
+    /// The outcome of a run that recorded nothing (not started yet, or stopped during the
+    /// build), ending for `stop_reason`: an empty record, no body, zero timings.
+    pub fn empty(scn: &Scenario, file: &str, stop_reason: StopReason) -> Result<Self, SimError> {
+        let params = scn.cpg_params(file)?;
+        Ok(RunOutcome {
+            record: RunRecord {
+                dt_s: scn.dt_s,
+                trace: Trace::new(scn.dt_s, params.n_oscillators(), params.n_joints(), 0),
+                scheduled: Vec::new(),
+                body: None,
+                spikes: None,
+                params,
+            },
+            build_s: 0.0,
+            run_s: 0.0,
+            steps: 0,
+            neurons_total: 0,
+            backend: CpgBackend::of(scn),
+            backend_report: None,
+            complete: false,
+            stop_reason,
+        })
+    }
+}
+
 /// The CPG inputs of a scenario: schedule, perturbations, initial state.
 pub fn cpg_inputs(scn: &Scenario, with_perturbations: bool) -> Result<CpgInputs, SimError> {
     let mut steps = vec![DriveStep {
@@ -308,11 +389,15 @@ pub struct BuiltCpg {
 }
 
 /// Build the CPG that `cpg.model` names.
+///
+/// A spiking build is cancelled (between and inside its decoder solves) when `cancel` is set:
+/// it then fails with [`SimError::Cancelled`].
 pub fn build_cpg(
     scn: &Scenario,
     params: &CpgParams,
     inputs: CpgInputs,
     progress: &mut dyn Progress,
+    cancel: Option<std::sync::Arc<AtomicBool>>,
 ) -> Result<BuiltCpg, SimError> {
     match scn.cpg.model {
         CpgModel::Maths => {
@@ -339,6 +424,7 @@ pub fn build_cpg(
             let build = nef::BuildOptions {
                 cache: nef::CachePolicy::FromEnv,
                 progress: solved,
+                cancel,
             };
             let backend = match scn.cpg.backend {
                 BackendKind::Cpu => cpg::BackendChoice::Cpu(nef::SimOptions {
@@ -366,12 +452,16 @@ pub fn build_cpg(
                 backend,
                 ..Default::default()
             };
-            let m = cpg::SpikingCpg::new(params.clone(), inputs, scn.dt_s, opts).map_err(|e| {
-                SimError::CpgBuild {
-                    key: "cpg (model = spiking)".into(),
-                    message: e.to_string(),
-                }
-            })?;
+            let m =
+                cpg::SpikingCpg::new(params.clone(), inputs, scn.dt_s, opts).map_err(
+                    |e| match e {
+                        cpg::CpgError::Network(nef::BuildError::Cancelled) => SimError::Cancelled,
+                        e => SimError::CpgBuild {
+                            key: "cpg (model = spiking)".into(),
+                            message: e.to_string(),
+                        },
+                    },
+                )?;
             let neurons_total = m.neurons_total();
             let backend = CpgBackend::Spiking(scn.cpg.backend);
             debug_assert_eq!(m.backend().name(), backend.name());
@@ -397,7 +487,9 @@ pub fn run(
 /// [`run`], optionally without the scenario's perturbations (the unperturbed reference of I3).
 ///
 /// Phases: build the brain and the body (`build_run`), then the loop (`ClosedLoop::step`) until
-/// the last step, the stop flag or an error, collecting spikes every 1000 steps.
+/// the last step, the stop flag or an error, collecting spikes every 1000 steps. The stop flag
+/// also cancels a spiking build (between the phases of its decoder solves): the outcome is then
+/// [`RunOutcome::empty`] with [`StopReason::Interrupted`].
 pub fn run_with(
     scn: &Scenario,
     file: &str,
@@ -406,7 +498,15 @@ pub fn run_with(
     progress: &mut dyn Progress,
 ) -> Result<RunOutcome, SimError> {
     let t_build = Instant::now();
-    let built = build_run(scn, file, with_perturbations, progress)?;
+    let built = match build_run(scn, file, with_perturbations, stop, progress) {
+        Err(SimError::Cancelled) => {
+            progress.end();
+            let mut out = RunOutcome::empty(scn, file, StopReason::Interrupted)?;
+            out.build_s = t_build.elapsed().as_secs_f64();
+            return Ok(out);
+        }
+        r => r?,
+    };
     let build_s = t_build.elapsed().as_secs_f64();
     let (neurons_total, backend) = (built.neurons_total, built.backend);
     let n_steps = scn.n_steps();
@@ -475,6 +575,7 @@ fn build_run(
     scn: &Scenario,
     file: &str,
     with_perturbations: bool,
+    stop: &AtomicBool,
     progress: &mut dyn Progress,
 ) -> Result<BuiltRun, SimError> {
     let params = scn.cpg_params(file)?;
@@ -482,7 +583,7 @@ fn build_run(
     let schedule = inputs.drives.clone();
     // Decoder solves: one unit per ensemble, reported by the network build (spiking model).
     progress.begin("build", 1);
-    let built = build_cpg(scn, &params, inputs, progress)?;
+    let built = build_cpg_stoppable(scn, &params, inputs, stop, progress)?;
     let model = RobotModel::published();
     let body = if scn.body.enabled {
         let cfg = BodyConfig {
@@ -510,6 +611,43 @@ fn build_run(
         backend: built.backend,
         model,
         body,
+    })
+}
+
+/// [`build_cpg`] cancelled by `stop`: the build's own flag (an `Arc`) follows `stop`, polled
+/// every 20 ms by a helper thread while a spiking network is built.
+fn build_cpg_stoppable(
+    scn: &Scenario,
+    params: &CpgParams,
+    inputs: CpgInputs,
+    stop: &AtomicBool,
+    progress: &mut dyn Progress,
+) -> Result<BuiltCpg, SimError> {
+    if stop.load(Ordering::Relaxed) {
+        return Err(SimError::Cancelled);
+    }
+    if scn.cpg.model == CpgModel::Maths {
+        return build_cpg(scn, params, inputs, progress, None);
+    }
+    let cancel = std::sync::Arc::new(AtomicBool::new(false));
+    let built = AtomicBool::new(false);
+    std::thread::scope(|sc| {
+        let watch = || {
+            while !built.load(Ordering::Relaxed) {
+                if stop.load(Ordering::Relaxed) {
+                    cancel.store(true, Ordering::Relaxed);
+                    return;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+        };
+        // Without the helper (no thread to be had) the build runs to its end, then stops.
+        let _ = std::thread::Builder::new()
+            .name("build-stop".into())
+            .spawn_scoped(sc, watch);
+        let r = build_cpg(scn, params, inputs, progress, Some(cancel.clone()));
+        built.store(true, Ordering::Relaxed);
+        r
     })
 }
 
@@ -687,6 +825,24 @@ mod tests {
     fn stop_reason_and_backend_serialise_to_the_summary_strings() {
         assert_eq!(json(&StopReason::Finished), "\"finished\"");
         assert_eq!(json(&StopReason::Interrupted), "\"interrupted\"");
+        assert_eq!(json(&StopReason::Running), "\"running\"");
+        let b = StopReason::BuildFailed {
+            message: "cannot build the body: x".into(),
+        };
+        assert_eq!(json(&b), "\"error: build: cannot build the body: x\"");
+        let w = StopReason::WriteFailed {
+            file: "timeseries.npz".into(),
+            message: "disk full".into(),
+        };
+        assert_eq!(json(&w), "\"error: writing timeseries.npz: disk full\"");
+        let sub = StopReason::SubRun {
+            run: "sweep run at 100 neurons per ensemble".into(),
+            reason: Box::new(b),
+        };
+        assert_eq!(
+            sub.to_string(),
+            "error: sweep run at 100 neurons per ensemble: build: cannot build the body: x"
+        );
         let e = StopReason::Error {
             part: LoopPart::Body,
             step: 2,

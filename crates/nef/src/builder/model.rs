@@ -5,6 +5,7 @@ use crate::cpu::CpuFeatures;
 use crate::network::*;
 use crate::neurons::NeuronType;
 use std::ops::Range;
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
 /// Where decoder solves are cached.
@@ -29,6 +30,21 @@ pub struct BuildOptions {
     pub cache: CachePolicy,
     /// Called after each ensemble's decoders are solved.
     pub progress: Option<ProgressFn>,
+    /// Set to true (from any thread) to cancel the build: it is checked before each ensemble's
+    /// decoder solve and between the phases of a solve (activities, Gram matrix and Cholesky
+    /// factor, solve), and the build then ends with [`crate::BuildError::Cancelled`]. A phase
+    /// already running finishes first (the solves' arithmetic is not split, so the bits stay
+    /// the same).
+    pub cancel: Option<Arc<AtomicBool>>,
+}
+
+impl BuildOptions {
+    /// Whether [`BuildOptions::cancel`] has been set.
+    pub fn cancelled(&self) -> bool {
+        self.cancel
+            .as_ref()
+            .is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed))
+    }
 }
 
 /// Wall-clock timings and counters of a build.

@@ -129,6 +129,32 @@ pub fn lstsq_l2(
     widths: &[usize],
     reg: f64,
 ) -> Result<Vec<Solved>, String> {
+    lstsq_l2_cancellable(a, targets, widths, reg, &|| false).map_err(|e| match e {
+        SolveStop::Failed(reason) => reason,
+        SolveStop::Cancelled => "cancelled".to_string(),
+    })
+}
+
+/// Why [`lstsq_l2_cancellable`] returned without decoders.
+enum SolveStop {
+    /// The factorisation failed (the reason, with σ and the largest activity).
+    Failed(String),
+    /// `cancelled()` returned true between two phases.
+    Cancelled,
+}
+
+/// [`lstsq_l2`], asking `cancelled()` before the Gram matrix, before its factorisation and
+/// before the solve (the same arithmetic, so the same bits).
+fn lstsq_l2_cancellable(
+    a: faer::MatRef<'_, f64>,
+    targets: &[&[f64]],
+    widths: &[usize],
+    reg: f64,
+    cancelled: &dyn Fn() -> bool,
+) -> Result<Vec<Solved>, SolveStop> {
+    if cancelled() {
+        return Err(SolveStop::Cancelled);
+    }
     let (m, n) = (a.nrows(), a.ncols());
     let max_a = (0..n)
         .flat_map(|j| (0..m).map(move |i| (i, j)))
@@ -151,6 +177,10 @@ pub fn lstsq_l2(
     for i in 0..n {
         g[(i, i)] += lam;
     }
+    if cancelled() {
+        clear_upper_simd_state();
+        return Err(SolveStop::Cancelled);
+    }
     let mut buf = MemBuffer::new(
         faer::linalg::cholesky::llt::factor::cholesky_in_place_scratch::<f64>(
             n,
@@ -167,8 +197,14 @@ pub fn lstsq_l2(
     )
     .map_err(|e| {
         clear_upper_simd_state();
-        format!("{e:?} (sigma = {sigma}, max activity = {max_a} Hz)")
+        SolveStop::Failed(format!(
+            "{e:?} (sigma = {sigma}, max activity = {max_a} Hz)"
+        ))
     })?;
+    if cancelled() {
+        clear_upper_simd_state();
+        return Err(SolveStop::Cancelled);
+    }
     let total: usize = widths.iter().sum();
     let mut y = Mat::<f64>::zeros(m, total);
     let mut col = 0;
@@ -225,6 +261,7 @@ pub(crate) fn solve_ensemble(
     ens: &BuiltEnsemble,
     jobs: &mut [DecodeJob],
     cache: Option<&DecoderCache>,
+    cancelled: &dyn Fn() -> bool,
 ) -> Result<(usize, usize, f64), BuildError> {
     let base = ensemble_key(ens);
     let n = ens.n_neurons;
@@ -265,12 +302,15 @@ pub(crate) fn solve_ensemble(
             .collect();
         let targets: Vec<&[f64]> = group.iter().map(|&k| jobs[k].targets.as_slice()).collect();
         let widths: Vec<usize> = group.iter().map(|&k| jobs[k].fsize).collect();
-        let solved = lstsq_l2(a.as_ref(), &targets, &widths, reg).map_err(|reason| {
-            BuildError::SolverFailed {
-                object: ens.name.clone(),
-                reason,
-            }
-        })?;
+        let solved = lstsq_l2_cancellable(a.as_ref(), &targets, &widths, reg, cancelled).map_err(
+            |e| match e {
+                SolveStop::Failed(reason) => BuildError::SolverFailed {
+                    object: ens.name.clone(),
+                    reason,
+                },
+                SolveStop::Cancelled => BuildError::Cancelled,
+            },
+        )?;
         for (&k, (dec, rmses)) in group.iter().zip(solved) {
             if let Some(c) = cache {
                 let mut data = dec.clone();
@@ -307,7 +347,10 @@ pub(crate) fn solve_all(
             if js.is_empty() {
                 return Ok((0, 0, 0.0));
             }
-            let r = solve_ensemble(&ensembles[e], js, cache.as_ref())?;
+            if opts.cancelled() {
+                return Err(BuildError::Cancelled);
+            }
+            let r = solve_ensemble(&ensembles[e], js, cache.as_ref(), &|| opts.cancelled())?;
             let k = done.fetch_add(1, Ordering::Relaxed) + 1;
             if let Some(p) = &opts.progress {
                 p(k, total_jobs);

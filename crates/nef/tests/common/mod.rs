@@ -13,6 +13,7 @@ pub fn opts(threads: usize) -> SimOptions {
         build: BuildOptions {
             cache: CachePolicy::Disabled,
             progress: None,
+            cancel: None,
         },
     }
 }

@@ -11,6 +11,7 @@ pub fn no_cache() -> BuildOptions {
     BuildOptions {
         cache: CachePolicy::Disabled,
         progress: None,
+        cancel: None,
     }
 }
 
