@@ -229,8 +229,8 @@ fn map_cmd(
     Ok(0)
 }
 
-/// SIGINT (Ctrl-C), SIGTERM and SIGHUP set `stop`: the run stops after the current step (or
-/// decoder solve of the build) and writes what it recorded, then exits with status 130. A
+/// SIGINT (Ctrl-C), SIGTERM and SIGHUP set `stop`: the run stops after the current step (or at
+/// once during the build) and writes what it recorded, then exits with status 130. A
 /// second signal exits at once with status 130, removing the temporary files being written;
 /// the folder keeps its last whole summary (`complete: false`).
 fn install_stop_handler(stop: Arc<AtomicBool>) -> Result<()> {

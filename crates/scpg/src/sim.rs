@@ -10,8 +10,8 @@
 //!    step of latency, as in the NRP);
 //! 4. the head yaw enters the controller's 0.5 s window.
 //!
-//! A stop flag (Ctrl-C, SIGTERM) ends the loop cleanly between steps, or a spiking build between
-//! the phases of its decoder solves; a CPG or body error ends it too. In both cases what was
+//! A stop flag (Ctrl-C, SIGTERM) ends the loop cleanly between steps, or a spiking build at
+//! once (its decoder solves stop at their next phase); a CPG or body error ends it too. In both cases what was
 //! recorded so far is kept and the run is marked incomplete.
 
 use crate::control::HeadingController;
@@ -354,8 +354,9 @@ pub fn cpg_inputs(scn: &Scenario, with_perturbations: bool) -> Result<CpgInputs,
     })
 }
 
-/// A CPG as the app drives it: the `cpg::Cpg` step interface plus access to recorded spikes.
-pub trait Brain: Cpg {
+/// A CPG as the app drives it: the `cpg::Cpg` step interface plus access to recorded spikes
+/// (`Send`: a spiking brain is built on a thread of its own, so that a stop need not wait).
+pub trait Brain: Cpg + Send {
     /// Spikes recorded since the last call: per step, per recorded population, the indices of
     /// the neurons that spiked; `None` for models without spikes.
     fn take_spike_steps(&mut self) -> Option<Vec<Vec<Vec<u32>>>> {
@@ -488,7 +489,7 @@ pub fn run(
 ///
 /// Phases: build the brain and the body (`build_run`), then the loop (`ClosedLoop::step`) until
 /// the last step, the stop flag or an error, collecting spikes every 1000 steps. The stop flag
-/// also cancels a spiking build (between the phases of its decoder solves): the outcome is then
+/// also stops a spiking build within about 20 ms (`build_cpg_stoppable`): the outcome is then
 /// [`RunOutcome::empty`] with [`StopReason::Interrupted`].
 pub fn run_with(
     scn: &Scenario,
@@ -614,8 +615,23 @@ fn build_run(
     })
 }
 
-/// [`build_cpg`] cancelled by `stop`: the build's own flag (an `Arc`) follows `stop`, polled
-/// every 20 ms by a helper thread while a spiking network is built.
+/// A progress sink that only hands on a thread-safe callback (for the build thread).
+struct SyncOnly(Option<SyncProgress>);
+
+impl Progress for SyncOnly {
+    fn begin(&mut self, _: &str, _: u64) {}
+    fn update(&mut self, _: u64, _: Option<f64>) {}
+    fn end(&mut self) {}
+    fn sync_callback(&self) -> Option<SyncProgress> {
+        self.0.clone()
+    }
+}
+
+/// [`build_cpg`], stopped by `stop`. A spiking network is built on a thread of its own while
+/// this one watches `stop` (every 20 ms); when it is set, the build's cancel flag is set too
+/// and [`SimError::Cancelled`] is returned at once. The build thread then ends by itself at the
+/// next boundary of its decoder solves (`nef::BuildOptions::cancel`), its result unused: a
+/// large ensemble's Gram matrix can take many seconds, and a stop should not wait for it.
 fn build_cpg_stoppable(
     scn: &Scenario,
     params: &CpgParams,
@@ -630,25 +646,37 @@ fn build_cpg_stoppable(
         return build_cpg(scn, params, inputs, progress, None);
     }
     let cancel = std::sync::Arc::new(AtomicBool::new(false));
-    let built = AtomicBool::new(false);
-    std::thread::scope(|sc| {
-        let watch = || {
-            while !built.load(Ordering::Relaxed) {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let job = {
+        let (scn, params, cancel) = (scn.clone(), params.clone(), cancel.clone());
+        let mut sink = SyncOnly(progress.sync_callback());
+        move || {
+            // The receiver is gone when the run was stopped: nothing to hand the result to.
+            let _ = tx.send(build_cpg(&scn, &params, inputs, &mut sink, Some(cancel)));
+        }
+    };
+    let failed = |message: String| SimError::CpgBuild {
+        key: "cpg (model = spiking)".into(),
+        message,
+    };
+    std::thread::Builder::new()
+        .name("cpg-build".into())
+        .spawn(job)
+        .map_err(|e| failed(format!("cannot start the build thread: {e}")))?;
+    loop {
+        match rx.recv_timeout(std::time::Duration::from_millis(20)) {
+            Ok(r) => return r,
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(failed("the build thread ended without a result".into()))
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
                 if stop.load(Ordering::Relaxed) {
                     cancel.store(true, Ordering::Relaxed);
-                    return;
+                    return Err(SimError::Cancelled);
                 }
-                std::thread::sleep(std::time::Duration::from_millis(20));
             }
-        };
-        // Without the helper (no thread to be had) the build runs to its end, then stops.
-        let _ = std::thread::Builder::new()
-            .name("build-stop".into())
-            .spawn_scoped(sc, watch);
-        let r = build_cpg(scn, params, inputs, progress, Some(cancel.clone()));
-        built.store(true, Ordering::Relaxed);
-        r
-    })
+        }
+    }
 }
 
 /// The segments' [origin x, origin y, yaw] of one sensor reading.
