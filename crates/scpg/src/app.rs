@@ -2,9 +2,10 @@
 //! animation. Every file is written atomically; `summary.json` is written right after the loop
 //! (so even an interrupted or failed run has one) and rewritten at the end with the file list.
 
-use crate::output::{write_bytes, write_csv, write_npz};
+use crate::output::write_bytes;
 use crate::scenario::{CpgModel, Scenario};
 use crate::sim::{self, NoProgress, Progress, RunOutcome};
+use crate::stream::TimeseriesStream;
 use crate::summary::{self, Summary, SweepEntry};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
@@ -88,7 +89,7 @@ fn sweep(
             if let Ok(q) = cpg::metrics::signal_quality(
                 &o.record.trace.psi_rad[j][r.start..n_common],
                 &reference.record.trace.psi_rad[j][r.start..n_common],
-                s.dt_s,
+                o.record.dt_s,
             ) {
                 nrmse.push(q.nrmse);
                 hf.push(q.high_freq_power_fraction);
@@ -132,7 +133,18 @@ pub fn execute(
         &dir.join("scenario.toml"),
         format!("# Resolved scenario (every default filled in) from {file}\n{resolved}").as_bytes(),
     )?;
-    let outcome = sim::run(scn, file, stop, progress)?;
+    // The time series go to disk as the loop runs; the record keeps at most
+    // RECORD_MAX_SAMPLES samples (docs/scenarios.md, `[output]`).
+    let mut series = TimeseriesStream::new(dir, scn.dt_s, scn.output.sample_dt_s);
+    let outcome = sim::run_streamed(
+        scn,
+        file,
+        true,
+        stop,
+        progress,
+        Some(&mut series),
+        sim::RECORD_MAX_SAMPLES,
+    )?;
     let mut summary = summary::summarize(&outcome, scn);
     if !scn.perturbation.is_empty() && outcome.complete {
         let reference = sim::run_with(scn, file, false, stop, &mut NoProgress)?;
@@ -152,11 +164,10 @@ pub fn execute(
         + 2 * usize::from(scn.output.animation && rec.body.is_some());
     progress.begin("write", steps as u64);
     let mut done = 0;
-    write_csv(&dir.join("timeseries.csv"), rec, scn.output.sample_dt_s)?;
+    series.finish()?;
     files.push("timeseries.csv".into());
     done += 1;
     progress.update(done, None);
-    write_npz(&dir.join("timeseries.npz"), rec, scn.output.sample_dt_s)?;
     files.push("timeseries.npz".into());
     done += 1;
     progress.update(done, None);

@@ -25,6 +25,7 @@ pub mod output;
 pub mod plots;
 pub mod scenario;
 pub mod sim;
+pub mod stream;
 pub mod summary;
 
 pub use control::HeadingController;

@@ -16,7 +16,8 @@
 use crate::control::HeadingController;
 use crate::scenario::{BackendKind, CpgModel, InitialKind, Scenario, ScenarioError};
 use cpg::{
-    Cpg, CpgInputs, CpgParams, DriveSchedule, DriveStep, Drives, InitialState, Perturbation, Trace,
+    Cpg, CpgInputs, CpgOutput, CpgParams, DriveSchedule, DriveStep, Drives, InitialState,
+    Perturbation, Trace,
 };
 use serde::{Serialize, Serializer};
 use std::fmt;
@@ -175,10 +176,11 @@ pub struct SpikeRecord {
     pub times_s: Vec<Vec<f64>>,
 }
 
-/// What the body did, per step (full rate) and the robot's shape at the output sample rate.
+/// What the body did, per recorded step, and the robot's shape at the output sample rate (or
+/// at the record's rate when that is lower).
 #[derive(Debug, Clone)]
 pub struct BodyRecord {
-    /// Sensors the swim metrics need (one sample per step, the first at t = 0 s).
+    /// Sensors the swim metrics need (one sample per recorded step, the first at t = 0 s).
     pub swim: Recording,
     /// Joint targets that acted in each step (rad), sample-major like `swim.joint_angles_rad`.
     pub active_targets_rad: Vec<f64>,
@@ -192,14 +194,60 @@ pub struct BodyRecord {
     pub shape: Vec<Vec<[f64; 3]>>,
 }
 
+/// The most samples the in-memory record of a run holds ([`RunRecord`]): a run of up to this
+/// many steps is recorded at every step (full rate: metrics, plots and animation exactly as
+/// computed from every step); a longer one keeps every m-th output sample (m·`output.sample_dt_s`
+/// apart, m the smallest integer that fits), so memory does not grow with the duration. The
+/// time series on disk are streamed at `output.sample_dt_s` whatever the length.
+pub const RECORD_MAX_SAMPLES: usize = 120_000;
+
+/// Steps between two samples of the in-memory record: 1 when `n_steps ≤ max_samples`, else
+/// the output stride (`output.sample_dt_s` / dt, at least 1) times the smallest integer that
+/// brings the samples to at most `max_samples` (`max_samples ≥ 1`).
+pub fn record_every_steps(n_steps: usize, output_every_steps: usize, max_samples: usize) -> usize {
+    let max_samples = max_samples.max(1);
+    if n_steps <= max_samples {
+        return 1;
+    }
+    let out = output_every_steps.max(1);
+    out * n_steps.div_ceil(out * max_samples)
+}
+
+/// Receives every step of the loop as it ends (the time series streamed to disk).
+pub trait StepSink {
+    /// Before the first step: the CPG's size, and the body's model and sensors at t = 0 s
+    /// (`None` for the isolated CPG).
+    fn start(
+        &mut self,
+        n_oscillators: usize,
+        n_joints: usize,
+        body: Option<(&RobotModel, &Sensors)>,
+    );
+    /// Step `k` (0-based) ended at `out.time_s`: the CPG's output, the commanded and the
+    /// scheduled drives held over it, and the body's sensors after it with the controller's
+    /// averaged yaw R_z (rad).
+    fn step(
+        &mut self,
+        k: usize,
+        out: &CpgOutput,
+        drives: Drives,
+        scheduled: Drives,
+        body: Option<(&Sensors, f64)>,
+    );
+}
+
 /// Everything a run produced.
 #[derive(Debug, Clone)]
 pub struct RunRecord {
-    /// Step (s).
+    /// Interval between two samples of the record (s): the step dt at full rate, else
+    /// `record_every_steps`·dt.
     pub dt_s: f64,
-    /// CPG outputs and the commanded drives, one sample per step (the first at t = dt).
+    /// Steps between two samples (1 = full rate; see [`RECORD_MAX_SAMPLES`]).
+    pub record_every_steps: usize,
+    /// CPG outputs and the commanded drives, one sample per recorded step (the first at
+    /// t = `dt_s`).
     pub trace: Trace,
-    /// Scheduled (open-loop) drives per step, before the controller.
+    /// Scheduled (open-loop) drives per recorded step, before the controller.
     pub scheduled: Vec<Drives>,
     /// The body, when it was simulated.
     pub body: Option<BodyRecord>,
@@ -395,9 +443,6 @@ pub fn run(
 }
 
 /// [`run`], optionally without the scenario's perturbations (the unperturbed reference of I3).
-///
-/// Phases: build the brain and the body (`build_run`), then the loop (`ClosedLoop::step`) until
-/// the last step, the stop flag or an error, collecting spikes every 1000 steps.
 pub fn run_with(
     scn: &Scenario,
     file: &str,
@@ -405,19 +450,44 @@ pub fn run_with(
     stop: &AtomicBool,
     progress: &mut dyn Progress,
 ) -> Result<RunOutcome, SimError> {
+    run_streamed(
+        scn,
+        file,
+        with_perturbations,
+        stop,
+        progress,
+        None,
+        RECORD_MAX_SAMPLES,
+    )
+}
+
+/// [`run_with`], handing every step to `sink` as it ends (the streamed time series) and
+/// keeping at most `max_record_samples` samples in the record ([`record_every_steps`]).
+///
+/// Phases: build the brain and the body (`build_run`), then the loop (`ClosedLoop::step`) until
+/// the last step, the stop flag or an error, collecting spikes every 1000 steps.
+pub fn run_streamed(
+    scn: &Scenario,
+    file: &str,
+    with_perturbations: bool,
+    stop: &AtomicBool,
+    progress: &mut dyn Progress,
+    sink: Option<&mut dyn StepSink>,
+    max_record_samples: usize,
+) -> Result<RunOutcome, SimError> {
     let t_build = Instant::now();
     let built = build_run(scn, file, with_perturbations, progress)?;
     let build_s = t_build.elapsed().as_secs_f64();
     let (neurons_total, backend) = (built.neurons_total, built.backend);
     let n_steps = scn.n_steps();
-    let mut lp = ClosedLoop::new(scn, built, n_steps);
+    let mut lp = ClosedLoop::new(scn, built, n_steps, sink, max_record_samples);
 
     progress.begin("simulate", n_steps as u64);
     let t_run = Instant::now();
     let mut stop_reason = StopReason::Finished;
     let mut steps = 0u64;
     let report_every = 50usize;
-    let mut spikes = SpikeCollector::new(scn);
+    let mut spikes = SpikeCollector::new(scn, lp.record_every);
     for k in 0..n_steps {
         if stop.load(Ordering::Relaxed) {
             stop_reason = StopReason::Interrupted;
@@ -442,7 +512,8 @@ pub fn run_with(
     Ok(RunOutcome {
         backend_report: lp.brain.backend_report(),
         record: RunRecord {
-            dt_s: scn.dt_s,
+            dt_s: scn.dt_s * lp.record_every as f64,
+            record_every_steps: lp.record_every,
             trace: lp.trace,
             scheduled: lp.scheduled,
             body: lp.body_rec,
@@ -514,7 +585,7 @@ fn build_run(
 }
 
 /// The segments' [origin x, origin y, yaw] of one sensor reading.
-fn shape_of(s: &Sensors) -> Vec<[f64; 3]> {
+pub(crate) fn shape_of(s: &Sensors) -> Vec<[f64; 3]> {
     s.segments
         .iter()
         .map(|g| [g.origin_m[0], g.origin_m[1], g.yaw_rad])
@@ -522,7 +593,8 @@ fn shape_of(s: &Sensors) -> Vec<[f64; 3]> {
 }
 
 impl BodyRecord {
-    /// The record of a body before its first step (the t = 0 sample), sized for `n_steps`.
+    /// The record of a body before its first step (the t = 0 sample), sized for `n_steps`
+    /// more samples.
     fn start(model: &RobotModel, body: &Body, n_steps: usize) -> Self {
         let nj = model.n_joints();
         let s = body.sensors();
@@ -544,7 +616,7 @@ impl BodyRecord {
 }
 
 /// The loop's state: brain, body, controller, and what they have recorded.
-struct ClosedLoop<'a> {
+struct ClosedLoop<'a, 's> {
     scn: &'a Scenario,
     params: CpgParams,
     schedule: DriveSchedule,
@@ -553,19 +625,44 @@ struct ClosedLoop<'a> {
     ctl: HeadingController,
     /// Record a shape sample every this many steps.
     shape_every: usize,
+    /// Record a sample every this many steps ([`record_every_steps`]).
+    record_every: usize,
     trace: Trace,
     scheduled: Vec<Drives>,
     body_rec: Option<BodyRecord>,
+    /// Gets every step (the streamed time series).
+    sink: Option<&'s mut dyn StepSink>,
 }
 
-impl<'a> ClosedLoop<'a> {
-    fn new(scn: &'a Scenario, built: BuiltRun, n_steps: usize) -> Self {
+impl<'a, 's> ClosedLoop<'a, 's> {
+    fn new(
+        scn: &'a Scenario,
+        built: BuiltRun,
+        n_steps: usize,
+        mut sink: Option<&'s mut dyn StepSink>,
+        max_record_samples: usize,
+    ) -> Self {
         let params = built.params;
-        let trace = Trace::new(scn.dt_s, params.n_oscillators(), params.n_joints(), n_steps);
+        let output_every = ((scn.output.sample_dt_s / scn.dt_s).round() as usize).max(1);
+        let record_every = record_every_steps(n_steps, output_every, max_record_samples);
+        let samples = n_steps / record_every;
+        let trace = Trace::new(
+            scn.dt_s * record_every as f64,
+            params.n_oscillators(),
+            params.n_joints(),
+            samples,
+        );
         let body_rec = built
             .body
             .as_ref()
-            .map(|b| BodyRecord::start(&built.model, b, n_steps));
+            .map(|b| BodyRecord::start(&built.model, b, samples));
+        if let Some(s) = sink.as_deref_mut() {
+            s.start(
+                params.n_oscillators(),
+                params.n_joints(),
+                built.body.as_ref().map(|b| (&built.model, b.sensors())),
+            );
+        }
         let mut ctl = HeadingController::new(
             scn.control.cf_per_rad,
             scn.control.target_heading_deg.to_radians(),
@@ -584,10 +681,13 @@ impl<'a> ClosedLoop<'a> {
             brain: built.brain,
             body: built.body,
             ctl,
-            shape_every: ((scn.output.sample_dt_s / scn.dt_s).round() as usize).max(1),
+            // A multiple of the output stride when the record is thinned.
+            shape_every: output_every.max(record_every),
+            record_every,
             trace,
-            scheduled: Vec::with_capacity(n_steps),
+            scheduled: Vec::with_capacity(samples),
             body_rec,
+            sink,
         }
     }
 
@@ -608,22 +708,32 @@ impl<'a> ClosedLoop<'a> {
             .brain
             .step(drives)
             .map_err(|e| failed(LoopPart::Cpg, &e))?;
+        let recorded = (k + 1).is_multiple_of(self.record_every);
+        let mut sensors = None;
         if let (Some(b), Some(rec)) = (self.body.as_mut(), self.body_rec.as_mut()) {
             let s = b
                 .step(&out.psi_rad)
                 .map_err(|e| failed(LoopPart::Body, &e))?;
             self.ctl.observe(s.head_yaw_rad);
-            rec.swim.record(s);
-            rec.active_targets_rad
-                .extend_from_slice(&s.joint_targets_rad);
-            rec.averaged_yaw_rad.push(self.ctl.averaged_yaw_rad());
+            if recorded {
+                rec.swim.record(s);
+                rec.active_targets_rad
+                    .extend_from_slice(&s.joint_targets_rad);
+                rec.averaged_yaw_rad.push(self.ctl.averaged_yaw_rad());
+            }
             if (k + 1).is_multiple_of(self.shape_every) {
                 rec.shape_time_s.push(s.time_s);
                 rec.shape.push(shape_of(s));
             }
+            sensors = Some((s, self.ctl.averaged_yaw_rad()));
         }
-        self.trace.push(out, drives);
-        self.scheduled.push(base);
+        if let Some(sink) = self.sink.as_deref_mut() {
+            sink.step(k, out, drives, base, sensors);
+        }
+        if recorded {
+            self.trace.push(out, drives);
+            self.scheduled.push(base);
+        }
         Ok(())
     }
 }
@@ -634,17 +744,22 @@ struct SpikeCollector {
     dt_s: f64,
     oscillator: usize,
     neurons: usize,
+    /// Spikes older than this before the latest step are dropped: the raster shows only the
+    /// last `output.raster_window_s` (plus one record interval, the record's end may be that
+    /// much before the last step).
+    keep_s: f64,
     /// Steps already collected.
     collected_to: u64,
     record: Option<SpikeRecord>,
 }
 
 impl SpikeCollector {
-    fn new(scn: &Scenario) -> Self {
+    fn new(scn: &Scenario, record_every: usize) -> Self {
         SpikeCollector {
             dt_s: scn.dt_s,
             oscillator: scn.output.raster_oscillator,
             neurons: scn.output.raster_neurons,
+            keep_s: scn.output.raster_window_s + (record_every + 1) as f64 * scn.dt_s,
             collected_to: 0,
             record: None,
         }
@@ -671,6 +786,11 @@ impl SpikeCollector {
                     }
                 }
             }
+        }
+        let oldest_s = steps as f64 * self.dt_s - self.keep_s;
+        for ts in &mut rec.times_s {
+            let old = ts.partition_point(|&t| t < oldest_s);
+            ts.drain(..old);
         }
     }
 }

@@ -227,7 +227,8 @@ fn mean(v: &[f64]) -> f64 {
 pub fn heading_error(rec: &RunRecord, scn: &Scenario) -> Option<(Vec<f64>, Vec<f64>)> {
     let b = rec.body.as_ref()?;
     let target = scn.control.target_heading_deg.to_radians();
-    let w = ((scn.analysis.heading_window_s / scn.dt_s).round() as usize).max(1);
+    // Samples of the record in the window (steps at full rate).
+    let w = ((scn.analysis.heading_window_s / rec.dt_s).round() as usize).max(1);
     let yaw = &b.swim.head_yaw_rad;
     let mut sum = 0.0;
     let mut out = Vec::with_capacity(yaw.len());
@@ -430,6 +431,17 @@ pub fn summarize(out: &RunOutcome, scn: &Scenario) -> Summary {
         ),
     });
     let mut notes = Vec::new();
+    if rec.record_every_steps > 1 {
+        notes.push(format!(
+            "metrics, plots and animation: from the record thinned to every {} steps ({:.6} s, {} \
+             samples): the run's {} steps are more than the record keeps at full rate \
+             (sim::RECORD_MAX_SAMPLES); timeseries.csv/npz hold every output.sample_dt_s",
+            rec.record_every_steps,
+            rec.dt_s,
+            rec.trace.len(),
+            scn.n_steps(),
+        ));
+    }
     if rec.spikes.is_none() {
         notes.push("spike_raster: not written: the maths CPG has no spikes".to_string());
     }
