@@ -2,6 +2,8 @@
 //!
 //! Time series are sampled every `output.sample_dt_s` from the full-rate (dt) record. Column
 //! names carry their units; oscillator i is even = left, segment i / 2; joint 0 is the head joint.
+//! A run's own files are streamed as it goes ([`crate::stream`], same columns and bits);
+//! [`write_csv`] and [`write_npz`] write them from a record.
 
 use crate::sim::RunRecord;
 use anyhow::{Context, Result};

@@ -121,7 +121,7 @@ fn record_every_steps_keeps_the_record_within_its_bound() {
         for out in [1usize, 3, 5, 50] {
             let m = sim::record_every_steps(n, out, 1000);
             assert!(n / m <= 1000, "{n} {out} {m}");
-            assert!(m == 1 || m % out == 0, "{n} {out} {m}");
+            assert!(m == 1 || m.is_multiple_of(out), "{n} {out} {m}");
         }
     }
 }
@@ -169,11 +169,11 @@ fn a_long_run_keeps_a_bounded_record_and_a_complete_stream() {
     let full = tempfile::tempdir().unwrap();
     let out_full = run_streamed(&scn, full.path(), sim::RECORD_MAX_SAMPLES);
     assert_eq!(out_full.record.record_every_steps, 1);
-    for f in ["timeseries.csv"] {
-        let a = std::fs::read(dir.path().join(f)).unwrap();
-        let b = std::fs::read(full.path().join(f)).unwrap();
-        assert!(a == b, "{f} depends on the record's bound");
-    }
+    let csv = |d: &Path| std::fs::read(d.join("timeseries.csv")).unwrap();
+    assert!(
+        csv(dir.path()) == csv(full.path()),
+        "timeseries.csv depends on the record's bound"
+    );
     assert!(
         npz_arrays(&dir.path().join("timeseries.npz"))
             == npz_arrays(&full.path().join("timeseries.npz"))
