@@ -5,9 +5,10 @@
 //! the file list. `complete: true` only when the loop, every sub-run (the unperturbed
 //! reference, the sweep's runs) and every file are complete.
 
-use crate::output::{write_bytes, write_csv, write_npz, FileWrite};
+use crate::output::{write_bytes, FileWrite};
 use crate::scenario::{CpgModel, Scenario};
 use crate::sim::{self, NoProgress, Progress, RunOutcome, StopReason};
+use crate::stream::TimeseriesStream;
 use crate::summary::{self, Summary, SweepEntry};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
@@ -133,7 +134,7 @@ fn sweep(
             if let Ok(q) = cpg::metrics::signal_quality(
                 &o.record.trace.psi_rad[j][r.start..n_common],
                 &reference.record.trace.psi_rad[j][r.start..n_common],
-                s.dt_s,
+                o.record.dt_s,
             ) {
                 nrmse.push(q.nrmse);
                 hf.push(q.high_freq_power_fraction);
@@ -189,6 +190,7 @@ fn write_data(
     dir: &Path,
     scn: &Scenario,
     rec: &sim::RunRecord,
+    series: TimeseriesStream,
     files: &mut Vec<String>,
     progress: &mut dyn Progress,
 ) -> Result<()> {
@@ -197,11 +199,11 @@ fn write_data(
         + 2 * usize::from(scn.output.animation && rec.body.is_some());
     progress.begin("write", steps as u64);
     let mut done = 0;
-    write_csv(&dir.join("timeseries.csv"), rec, scn.output.sample_dt_s)?;
+    // streamed during the loop: put in place (and the NPZ assembled) now
+    series.finish()?;
     files.push("timeseries.csv".into());
     done += 1;
     progress.update(done, None);
-    write_npz(&dir.join("timeseries.npz"), rec, scn.output.sample_dt_s)?;
     files.push("timeseries.npz".into());
     done += 1;
     progress.update(done, None);
@@ -250,7 +252,19 @@ pub fn execute(
     running.files = files.clone();
     write_summary(dir, &running)?;
 
-    let outcome = match sim::run(scn, file, stop, progress) {
+    // The time series go to disk as the loop runs; the record keeps at most
+    // RECORD_MAX_SAMPLES samples (docs/scenarios.md, `[output]`).
+    let mut series = TimeseriesStream::new(dir, scn.dt_s, scn.output.sample_dt_s);
+    let run = sim::run_streamed(
+        scn,
+        file,
+        true,
+        stop,
+        progress,
+        Some(&mut series),
+        sim::RECORD_MAX_SAMPLES,
+    );
+    let outcome = match run {
         Ok(o) => o,
         Err(e) => {
             running.stop_reason = StopReason::BuildFailed {
@@ -290,7 +304,7 @@ pub fn execute(
     };
     summary.files = files.clone();
     let written = write_summary(dir, &summary)
-        .and_then(|()| write_data(dir, scn, &outcome.record, &mut files, progress));
+        .and_then(|()| write_data(dir, scn, &outcome.record, series, &mut files, progress));
     if let Err(e) = written {
         progress.end();
         reason = write_failure(dir, &e);

@@ -2,6 +2,8 @@
 //!
 //! Time series are sampled every `output.sample_dt_s` from the full-rate (dt) record. Column
 //! names carry their units; oscillator i is even = left, segment i / 2; joint 0 is the head joint.
+//! A run's own files are streamed as it goes ([`crate::stream`], same columns and bits);
+//! [`write_csv`] and [`write_npz`] write them from a record.
 
 use crate::sim::RunRecord;
 use anyhow::{Context, Result};
@@ -36,14 +38,14 @@ pub fn remove_temporary_files() -> TemporaryFilesLock {
 }
 
 /// A temporary file of [`write_atomic`]: removed when dropped unless it was renamed.
-struct Temporary {
+pub(crate) struct Temporary {
     path: PathBuf,
     renamed: bool,
 }
 
 impl Temporary {
     /// Create `path` (registered, so an immediate exit removes it).
-    fn create(path: PathBuf) -> Result<(Self, std::fs::File)> {
+    pub(crate) fn create(path: PathBuf) -> Result<(Self, std::fs::File)> {
         let mut list = temporary_files();
         let f =
             std::fs::File::create(&path).with_context(|| format!("creating {}", path.display()))?;
@@ -58,7 +60,7 @@ impl Temporary {
     }
 
     /// Rename onto `target`.
-    fn rename(mut self, target: &Path) -> Result<()> {
+    pub(crate) fn rename(mut self, target: &Path) -> Result<()> {
         let mut list = temporary_files();
         std::fs::rename(&self.path, target)
             .with_context(|| format!("renaming {} to {}", self.path.display(), target.display()))?;
