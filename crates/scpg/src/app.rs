@@ -5,7 +5,7 @@
 //! the file list. `complete: true` only when the loop, every sub-run (the unperturbed
 //! reference, the sweep's runs) and every file are complete.
 
-use crate::output::{write_bytes, FileWrite};
+use crate::output::{write_bytes, write_csv, write_npz, FileWrite};
 use crate::scenario::{CpgModel, Scenario};
 use crate::sim::{self, NoProgress, Progress, RunOutcome, StopReason};
 use crate::stream::TimeseriesStream;
@@ -199,8 +199,15 @@ fn write_data(
         + 2 * usize::from(scn.output.animation && rec.body.is_some());
     progress.begin("write", steps as u64);
     let mut done = 0;
-    // streamed during the loop: put in place (and the NPZ assembled) now
-    series.finish()?;
+    // streamed during the loop: put in place (and the NPZ assembled) now; a run stopped in its
+    // build never started the stream, and its (empty) record gives the header-only files
+    if series.started() {
+        series.finish()?;
+    } else {
+        drop(series);
+        write_csv(&dir.join("timeseries.csv"), rec, scn.output.sample_dt_s)?;
+        write_npz(&dir.join("timeseries.npz"), rec, scn.output.sample_dt_s)?;
+    }
     files.push("timeseries.csv".into());
     done += 1;
     progress.update(done, None);

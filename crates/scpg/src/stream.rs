@@ -356,6 +356,11 @@ impl TimeseriesStream {
         Ok(())
     }
 
+    /// True once the loop has started the stream (a run stopped during its build never does).
+    pub fn started(&self) -> bool {
+        self.csv.is_some() || self.error.is_some()
+    }
+
     /// Put `timeseries.csv` and `timeseries.npz` in place (the latter built from the spools),
     /// remove the temporaries, and return the first error of the run's writing, if any.
     pub fn finish(mut self) -> Result<()> {
