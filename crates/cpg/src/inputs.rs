@@ -8,7 +8,7 @@
 //!   (ẋ, ẏ) (state units per s); component 2 is added to ω̄ (rad/s); component 3 is added to R.
 //! - `published` dynamics (the authors' style, transform 1): the ensemble's value is
 //!   v = s + p, so components 0–1 are added to the x, y values that f, the coupling and the output
-//!   see (state units); component 2 is added to state[2] and component 3 to state[3] = R.
+//!   see (state units); component 2 is added to `state[2]` and component 3 to `state[3]` = R.
 //!
 //! The published preset's start-up kick is applied the same way as a perturbation on x.
 

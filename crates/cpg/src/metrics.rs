@@ -601,7 +601,7 @@ pub fn state_disturbance(
 }
 
 /// Normalised RMSE of `signal` against `reference` after the best time shift within ±max_shift_s:
-/// min over shifts of RMS(signal[n] − reference[n − shift]) / std(reference). Returns
+/// min over shifts of `RMS(signal[n] − reference[n − shift])` / std(reference). Returns
 /// (NRMSE, best shift in s; positive when the signal lags the reference).
 pub fn nrmse_best_alignment(
     signal: &[f64],

@@ -30,7 +30,7 @@ pub struct CpgOutput {
     /// Joint target Ψ_k per joint (rad), after the preset's output filter if any.
     pub psi_rad: Vec<f64>,
     /// Represented state per oscillator [x, y, ω̄, R] in the preset's units: `paper` ω̄ in rad/s;
-    /// `published` the script's state[2] = ν/3 + coupling (w = 3·state[2], angular rate w/τ).
+    /// `published` the script's `state[2]` = ν/3 + coupling (`w = 3·state[2]`, angular rate w/τ).
     pub state: Vec<[f64; 4]>,
 }
 
@@ -115,7 +115,7 @@ pub enum CpgError {
     },
 }
 
-/// A recorded run: one sample after each step (struct of arrays, [signal][sample]).
+/// A recorded run: one sample after each step (struct of arrays, `[signal][sample]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Trace {
     /// Step length (s).

@@ -124,11 +124,11 @@ impl DriveMap {
 pub struct PublishedConstants {
     /// Recurrent synapse τ of the oscillator ensembles (s); the ODE is τẋ = −x + f(x).
     pub tau_s: f64,
-    /// Gain on ν into the frequency term: state[2] holds ν/omega_gain, w = omega_gain·state[2].
+    /// Gain on ν into the frequency term: `state[2]` holds ν/omega_gain, w = `omega_gain·state[2]`.
     pub omega_gain: f64,
-    /// μ = mu_gain·state[3] = mu_gain·R(d).
+    /// μ = `mu_gain·state[3]` = mu_gain·R(d).
     pub mu_gain: f64,
-    /// Gain on every coupling term decoded into state[2] (0.33 in the script).
+    /// Gain on every coupling term decoded into `state[2]` (0.33 in the script).
     pub coupling_gain: f64,
     /// Floor on the receiver radius in the coupling term (1e-5 in the script).
     pub r_floor: f64,
@@ -361,7 +361,7 @@ impl CpgParams {
     }
 
     /// Weight of every directed edge in the units of the ω̄ equation of the chosen dynamics:
-    /// paper w; published coupling_gain·w_c (added to state[2], so omega_gain times that to w).
+    /// paper w; published coupling_gain·w_c (added to `state[2]`, so omega_gain times that to w).
     pub fn edge_weight(&self) -> f64 {
         match self.dynamics {
             Dynamics::Paper => self.coupling_weight,

@@ -8,7 +8,7 @@
 //! computes at the step's time t + dt, so the published kick acts for t + dt < 0.1 s exactly as
 //! in the script), the start-up pulse into `init_in` during the first [`INIT_WINDOW_S`]; then one
 //! backend step, and the output is computed from the decoded state probes: x̂ and Ψ per the
-//! preset's [`OutputMode`](crate::OutputMode) (no further filter: the probes carry the preset's
+//! preset's [`OutputMode`] (no further filter: the probes carry the preset's
 //! output synapse, see [`crate::network::probe_synapse_s`]).
 
 use crate::inputs::{check_drives, CpgInputs, Drives, InitialState, Perturbation};

@@ -11,7 +11,7 @@ use std::sync::Arc;
 /// Where decoder solves are cached.
 #[derive(Debug, Clone, Default)]
 pub enum CachePolicy {
-    /// Use [`DecoderCache::from_env`] (default location unless `SCPG_NO_DECODER_CACHE` is set).
+    /// Use [`DecoderCache::from_env`](crate::cache::DecoderCache::from_env) (default location unless `SCPG_NO_DECODER_CACHE` is set).
     #[default]
     FromEnv,
     /// Never read or write a cache.

@@ -15,7 +15,7 @@ pub fn lif_rate(j: f64, tau_rc: f64, tau_ref: f64) -> f64 {
     }
 }
 
-/// The LIF family's parameter ranges (shared by [`Lif`], [`LifRate`] and other LIF variants):
+/// The LIF family's parameter ranges (shared by [`Lif`](crate::Lif), [`LifRate`](crate::LifRate) and other LIF variants):
 /// τ_rc finite > 0 s, τ_ref finite >= 0 s, amplitude finite > 0.
 pub fn check_lif_parameters(
     tau_rc: f64,

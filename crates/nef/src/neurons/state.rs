@@ -21,7 +21,7 @@ pub enum StateLayout {
     /// `voltage` and `refractory_time`, one array each, exactly as Nengo keeps them.
     #[default]
     Separate,
-    /// [`Lif`] with `min_voltage` = +0 (Nengo's default), one double per neuron in `voltage`:
+    /// [`Lif`](crate::Lif) with `min_voltage` = +0 (Nengo's default), one double per neuron in `voltage`:
     /// `s >= 0` (or −0, or NaN) is the voltage of a neuron whose refractory time r is below dt
     /// (so its next step is a whole one), `s < 0` a neuron with r = −s ≥ dt (its refractory
     /// period may still hold the next step back) and voltage +0. The LIF kernels then read and
