@@ -158,9 +158,11 @@ pub struct Summary {
     pub description: String,
     /// Seed of every random draw.
     pub seed: u64,
-    /// True when every step ran.
+    /// True only when the loop, every sub-run and every file of the run are complete (the last
+    /// summary written; the ones before say `running` or why the run stopped).
     pub complete: bool,
-    /// `finished`, `interrupted` or `error: <part> at step <k> (t = <t> s): <message>`.
+    /// `running`, `finished`, `interrupted`, or `error: …` naming the part, step, sub-run or
+    /// file (docs/scenarios.md, "Summary").
     pub stop_reason: StopReason,
     /// Simulated time reached (s).
     pub simulated_s: f64,
