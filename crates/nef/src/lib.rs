@@ -37,7 +37,10 @@ pub use cpu::CpuFeatures;
 pub use dists::Dist;
 pub use error::{BackendError, BuildError, SimError};
 pub use network::*;
-pub use neurons::{Lif, LifRate, NeuronParams, NeuronState, NeuronType, StateLayout, StepOutput};
+pub use neurons::{
+    Lif, LifRate, NeuronParams, NeuronState, NeuronType, RectifiedLinear, SpikingRectifiedLinear,
+    StateLayout, StepOutput,
+};
 pub use sim::{
     cpu_backend, Backend, BackendFactory, BackendReport, EnergyReport, ProbeData, SimCounters,
     SimOptions, Simulator,

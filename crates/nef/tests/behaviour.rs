@@ -377,3 +377,46 @@ fn lif_rate_channel_decodes_better_than_spiking() {
         "LIFRate {rate} vs LIF {spiking}"
     );
 }
+
+/// A communication channel of rectified-linear neurons (rate and spiking, Nengo's
+/// `RectifiedLinear` / `SpikingRectifiedLinear`) decodes a 1 Hz sine: the decoders are solved on
+/// their rate curve and the spiking ones decode event by event, several spikes a step included.
+#[test]
+fn rectified_linear_channels_decode_a_sine() {
+    let models: [(&str, NeuronModel); 2] = [
+        (
+            "RectifiedLinear",
+            NeuronModel::neural(RectifiedLinear::default()),
+        ),
+        (
+            "SpikingRectifiedLinear",
+            NeuronModel::neural(SpikingRectifiedLinear::default()),
+        ),
+    ];
+    for (name, model) in models {
+        let mut net = Network::new();
+        let stim = net.add_node(Node::time(1, |t| vec![(2.0 * PI * t).sin()]));
+        let a = net.add_ensemble(Ensemble::new(200, 1).neuron_type(model.clone()).label("a"));
+        let b = net.add_ensemble(Ensemble::new(200, 1).neuron_type(model).label("b"));
+        net.connect(stim, a, Connection::new());
+        net.connect(a, b, Connection::new());
+        let p = net.probe(Probe::decoded(b).synapse(Synapse::Lowpass(0.01)));
+        let mut sim = Simulator::with_options(&net, 0.001, 3, opts(1)).unwrap();
+        sim.run(1.0).unwrap();
+        let d = sim.data(p);
+        let (mut acc, mut k) = (0.0, 0);
+        for i in 0..d.rows() {
+            let t = d.times[i];
+            if t >= 0.1 {
+                // two filtered hops (stim → a → b) and the probe: about 0.02 s of lag
+                let want = (2.0 * PI * (t - 0.02)).sin();
+                acc += (d.row(i)[0] - want).powi(2);
+                k += 1;
+            }
+        }
+        let rmse = (acc / k as f64).sqrt();
+        eprintln!("{name}: channel RMSE {rmse:.4}");
+        assert!(rmse < 0.1, "{name}: RMSE {rmse}");
+        assert!(sim.counters().spikes > 0 || name == "RectifiedLinear");
+    }
+}

@@ -269,3 +269,100 @@ fn channel_rmse_statistically_matches_nengo() {
     }
     let _ = opts(1);
 }
+
+/// RectifiedLinear and SpikingRectifiedLinear: gain/bias, their inverse and the rate curve
+/// against Nengo 4.1's classes, for random max rates and intercepts and currents around 0.
+#[test]
+fn rectified_linear_gain_bias_and_rates_match_nengo() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let n = 200;
+    let max_rates: Vec<f64> = (0..n).map(|_| rng.random_range(10.0..490.0)).collect();
+    let intercepts: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..0.95)).collect();
+    let j: Vec<f64> = (0..101)
+        .map(|k| -2.0 + k as f64 * 0.07)
+        .chain([0.0, -0.0, 1e-300])
+        .collect();
+    let amplitude = 0.7;
+    let r = nengo(
+        json!({"cmd": "relu", "amplitude": amplitude, "max_rates": max_rates, "intercepts": intercepts, "j": j}),
+    );
+    let models: [(&str, Box<dyn NeuronType>); 2] = [
+        ("rate", Box::new(RectifiedLinear { amplitude })),
+        ("spiking", Box::new(SpikingRectifiedLinear { amplitude })),
+    ];
+    for (key, model) in models {
+        let want = &r[key];
+        let (g, b) = (vecf(&want["gain"]), vecf(&want["bias"]));
+        let (m, c) = (vecf(&want["max_rates"]), vecf(&want["intercepts"]));
+        for i in 0..n {
+            let (gi, bi) = model.gain_bias(max_rates[i], intercepts[i]);
+            assert!(
+                rel_close(gi, g[i], 1e-12) && rel_close(bi, b[i], 1e-12),
+                "{key} neuron {i}: ({gi}, {bi}) vs ({}, {})",
+                g[i],
+                b[i]
+            );
+            let (mi, ci) = model.max_rate_intercept(g[i], b[i]);
+            assert!(
+                rel_close(mi, m[i], 1e-12) && rel_close(ci, c[i], 1e-12),
+                "{key} neuron {i}: inverse ({mi}, {ci}) vs ({}, {})",
+                m[i],
+                c[i]
+            );
+        }
+        for (x, want) in j.iter().zip(vecf(&want["rates"])) {
+            assert_eq!(model.rate(*x), want, "{key}: rate at J = {x}");
+        }
+    }
+}
+
+/// SpikingRectifiedLinear's step against Nengo's, bit for bit: voltages after every step and
+/// the spike count of every neuron (several per step where J·dt > 1), for currents that are
+/// negative, fractional and large.
+#[test]
+fn spiking_rectified_linear_trace_matches_nengo_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (n, steps, dt, amplitude) = (40, 300, 0.001, 1.3);
+    let v0: Vec<f64> = (0..n).map(|_| rng.random_range(0.0..1.0)).collect();
+    let currents: Vec<Vec<f64>> = (0..steps)
+        .map(|_| {
+            (0..n)
+                .map(|i| rng.random_range(-200.0..800.0) * (1.0 + 4.0 * (i % 3) as f64))
+                .collect()
+        })
+        .collect();
+    let r = nengo(
+        json!({"cmd": "spiking_relu_trace", "amplitude": amplitude, "dt": dt, "v0": v0, "currents": currents}),
+    );
+    let (want_v, want_s) = (matf(&r["voltage"]), &r["spikes"]);
+    let model = SpikingRectifiedLinear { amplitude };
+    let mut st = model.init_state(v0.clone());
+    let mut out = StepOutput::default();
+    let mut multi = 0;
+    for (k, j) in currents.iter().enumerate() {
+        model.step(dt, j, &mut st, &mut out);
+        let mut counts = vec![0u64; n];
+        for &i in &out.spiked {
+            counts[i as usize] += 1;
+        }
+        multi += counts.iter().filter(|&&c| c > 1).count();
+        for i in 0..n {
+            assert_eq!(
+                st.voltage_at(i).to_bits(),
+                want_v[k][i].to_bits(),
+                "step {k} neuron {i}: voltage {} vs {}",
+                st.voltage_at(i),
+                want_v[k][i]
+            );
+            assert_eq!(
+                counts[i],
+                want_s[k][i].as_u64().unwrap(),
+                "step {k} neuron {i}: spikes"
+            );
+        }
+    }
+    assert!(
+        multi > 0,
+        "the trace has steps with several spikes of one neuron"
+    );
+}

@@ -7,9 +7,11 @@ mod lif;
 mod lif_rate;
 mod neuron_type;
 mod params;
+mod relu;
 mod state;
 
 pub use lif_rate::{check_lif_parameters, lif_gain_bias, lif_max_rate_intercept, lif_rate};
 pub use neuron_type::{bits_key, encode, transpose_encoders, NeuronType};
-pub use params::{Lif, LifRate, NeuronParams};
+pub use params::{Lif, LifRate, NeuronParams, RectifiedLinear, SpikingRectifiedLinear};
+pub use relu::{relu_gain_bias, relu_max_rate_intercept};
 pub use state::{NeuronState, StateLayout, StepOutput};

@@ -13,6 +13,10 @@ pub enum NeuronParams {
     Lif(Lif),
     /// Nengo's `LIFRate`.
     LifRate(LifRate),
+    /// Nengo's `RectifiedLinear` (a rate model).
+    RectifiedLinear(RectifiedLinear),
+    /// Nengo's `SpikingRectifiedLinear`.
+    SpikingRectifiedLinear(SpikingRectifiedLinear),
     /// A model `nef` does not know.
     Custom,
 }
@@ -59,5 +63,33 @@ impl Default for LifRate {
             tau_ref: 0.002,
             amplitude: 1.0,
         }
+    }
+}
+
+/// Nengo's `RectifiedLinear`: a rate neuron, rate = amplitude · max(J, 0) Hz.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RectifiedLinear {
+    /// Output scale (a rate is multiplied by it).
+    pub amplitude: f64,
+}
+
+impl Default for RectifiedLinear {
+    fn default() -> Self {
+        RectifiedLinear { amplitude: 1.0 }
+    }
+}
+
+/// Nengo's `SpikingRectifiedLinear`: integrates max(J, 0) into its voltage each step and emits
+/// ⌊voltage⌋ spikes of height amplitude/dt, keeping the remainder (no leak, no refractory time);
+/// its rate curve is [`RectifiedLinear`]'s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpikingRectifiedLinear {
+    /// Spike amplitude (a spike has height amplitude/dt).
+    pub amplitude: f64,
+}
+
+impl Default for SpikingRectifiedLinear {
+    fn default() -> Self {
+        SpikingRectifiedLinear { amplitude: 1.0 }
     }
 }

@@ -177,6 +177,53 @@ def cmd_lif_trace(args):
     return {"voltage": vs, "refractory_time": rs, "spiked": ss}
 
 
+def cmd_relu(args):
+    """RectifiedLinear / SpikingRectifiedLinear: gain and bias, their inverse, and rates."""
+    amplitude = _number(args, "amplitude", low=0.0, low_open=True)
+    max_rates = _array(args, "max_rates", 1)
+    intercepts = _array(args, "intercepts", 1)
+    _same_len("max_rates", max_rates, "intercepts", intercepts)
+    if np.any(intercepts >= 1):
+        i = int(np.argmax(intercepts >= 1))
+        raise InputError(f"key 'intercepts'[{i}] = {float(intercepts[i])!r} must be < 1")
+    j = _array(args, "j", 1)
+    out = {}
+    for name, cls in (
+        ("rate", nengo.RectifiedLinear),
+        ("spiking", nengo.SpikingRectifiedLinear),
+    ):
+        nt = cls(amplitude=amplitude)
+        gain, bias = nt.gain_bias(max_rates, intercepts)
+        m, c = nt.max_rates_intercepts(gain, bias)
+        rates = nt.rates(j, 1.0, 0.0)
+        out[name] = {
+            "gain": _floats(gain),
+            "bias": _floats(bias),
+            "max_rates": _floats(m),
+            "intercepts": _floats(c),
+            "rates": _floats(np.asarray(rates).reshape(-1)),
+        }
+    return out
+
+
+def cmd_spiking_relu_trace(args):
+    """SpikingRectifiedLinear.step over given currents: voltages and spike counts per step."""
+    amplitude = _number(args, "amplitude", low=0.0, low_open=True)
+    dt = _number(args, "dt", low=0.0, low_open=True)
+    v0 = _array(args, "v0", 1)
+    n = v0.shape[0]
+    currents = _array(args, "currents", 2, shape=(None, n))
+    nt = nengo.SpikingRectifiedLinear(amplitude=amplitude)
+    voltage = v0.copy()
+    output = np.zeros(n, dtype=np.float64)
+    vs, counts = [], []
+    for step_j in currents:
+        nt.step(dt, np.array(step_j, dtype=np.float64), output, voltage)
+        vs.append(voltage.tolist())
+        counts.append([int(round(o * dt / amplitude)) for o in output])
+    return {"voltage": vs, "spikes": counts}
+
+
 def cmd_decoders(args):
     reg = _number(args, "reg", low=0.0)
     A = _array(args, "activities", 2)
@@ -357,6 +404,8 @@ COMMANDS = {
     "max_rates_intercepts": cmd_max_rates_intercepts,
     "lif_rates": cmd_lif_rates,
     "lif_trace": cmd_lif_trace,
+    "relu": cmd_relu,
+    "spiking_relu_trace": cmd_spiking_relu_trace,
     "decoders": cmd_decoders,
     "betaincinv": cmd_betaincinv,
     "delay_table": cmd_delay_table,
