@@ -129,66 +129,103 @@ pub fn sample_indices(rec: &RunRecord, sample_dt_s: f64) -> Vec<usize> {
         .collect()
 }
 
+/// The time-series columns, in order, with their units: time, drives, Ψ per joint, x̂, x, y per
+/// oscillator, and with a body (`body_joints` = its joints) the head, R_z, CoM, joint angles,
+/// targets, torques and power. The one list of them: the record's table ([`write_csv`],
+/// [`write_npz`]) and the streamed files ([`crate::stream`]) both name their columns from it.
+pub fn column_names(n_joints: usize, n_osc: usize, body_joints: Option<usize>) -> Vec<String> {
+    let mut names: Vec<String> = [
+        "t_s",
+        "drive_left",
+        "drive_right",
+        "drive_left_scheduled",
+        "drive_right_scheduled",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    names.extend((0..n_joints).map(|j| format!("psi_{j}_rad")));
+    names.extend((0..n_osc).map(|i| format!("x_hat_{i}")));
+    names.extend((0..n_osc).map(|i| format!("x_{i}")));
+    names.extend((0..n_osc).map(|i| format!("y_{i}")));
+    if let Some(nj) = body_joints {
+        names.extend(
+            [
+                "head_x_m",
+                "head_y_m",
+                "head_yaw_rad",
+                "rz_averaged_rad",
+                "com_x_m",
+                "com_y_m",
+            ]
+            .iter()
+            .map(|s| s.to_string()),
+        );
+        names.extend((0..nj).map(|j| format!("q_{j}_rad")));
+        names.extend((0..nj).map(|j| format!("q_target_{j}_rad")));
+        names.extend((0..nj).map(|j| format!("torque_{j}_nm")));
+        names.push("power_w".into());
+    }
+    names
+}
+
 /// One column of the time-series table.
 struct Column {
     name: String,
     values: Vec<f64>,
 }
 
-/// The sampled table: named columns of equal length.
+/// The sampled table: named columns of equal length, named by [`column_names`] in its order.
 fn table(rec: &RunRecord, idx: &[usize]) -> Vec<Column> {
-    let mut cols = Vec::new();
     let tr = &rec.trace;
-    let mut push = |name: String, f: &dyn Fn(usize) -> f64| {
+    let body_joints = rec.body.as_ref().map(|b| b.swim.n_joints);
+    let mut names = column_names(tr.psi_rad.len(), tr.x_hat.len(), body_joints).into_iter();
+    let mut cols = Vec::new();
+    let mut push = |f: &dyn Fn(usize) -> f64| {
         cols.push(Column {
-            name,
+            name: names.next().expect("a name for every column"),
             values: idx.iter().map(|&k| f(k)).collect(),
         })
     };
-    push("t_s".into(), &|k| tr.time_s[k]);
-    push("drive_left".into(), &|k| tr.drives[k].left);
-    push("drive_right".into(), &|k| tr.drives[k].right);
-    push("drive_left_scheduled".into(), &|k| rec.scheduled[k].left);
-    push("drive_right_scheduled".into(), &|k| rec.scheduled[k].right);
+    push(&|k| tr.time_s[k]);
+    push(&|k| tr.drives[k].left);
+    push(&|k| tr.drives[k].right);
+    push(&|k| rec.scheduled[k].left);
+    push(&|k| rec.scheduled[k].right);
     for j in 0..tr.psi_rad.len() {
-        push(format!("psi_{j}_rad"), &|k| tr.psi_rad[j][k]);
+        push(&|k| tr.psi_rad[j][k]);
     }
     for i in 0..tr.x_hat.len() {
-        push(format!("x_hat_{i}"), &|k| tr.x_hat[i][k]);
+        push(&|k| tr.x_hat[i][k]);
     }
     for i in 0..tr.x.len() {
-        push(format!("x_{i}"), &|k| tr.x[i][k]);
+        push(&|k| tr.x[i][k]);
     }
     for i in 0..tr.y.len() {
-        push(format!("y_{i}"), &|k| tr.y[i][k]);
+        push(&|k| tr.y[i][k]);
     }
     if let Some(b) = &rec.body {
         let s = &b.swim;
         let nj = s.n_joints;
         // Body sample k + 1 is at the same time as trace sample k.
-        push("head_x_m".into(), &|k| s.head_position_m[k + 1][0]);
-        push("head_y_m".into(), &|k| s.head_position_m[k + 1][1]);
-        push("head_yaw_rad".into(), &|k| s.head_yaw_rad[k + 1]);
-        push("rz_averaged_rad".into(), &|k| b.averaged_yaw_rad[k + 1]);
-        push("com_x_m".into(), &|k| s.com_position_m[k + 1][0]);
-        push("com_y_m".into(), &|k| s.com_position_m[k + 1][1]);
+        push(&|k| s.head_position_m[k + 1][0]);
+        push(&|k| s.head_position_m[k + 1][1]);
+        push(&|k| s.head_yaw_rad[k + 1]);
+        push(&|k| b.averaged_yaw_rad[k + 1]);
+        push(&|k| s.com_position_m[k + 1][0]);
+        push(&|k| s.com_position_m[k + 1][1]);
         for j in 0..nj {
-            push(format!("q_{j}_rad"), &|k| {
-                s.joint_angles_rad[(k + 1) * nj + j]
-            });
+            push(&|k| s.joint_angles_rad[(k + 1) * nj + j]);
         }
         for j in 0..nj {
-            push(format!("q_target_{j}_rad"), &|k| {
-                b.active_targets_rad[(k + 1) * nj + j]
-            });
+            push(&|k| b.active_targets_rad[(k + 1) * nj + j]);
         }
         for j in 0..nj {
-            push(format!("torque_{j}_nm"), &|k| {
-                s.joint_torques_nm[(k + 1) * nj + j]
-            });
+            push(&|k| s.joint_torques_nm[(k + 1) * nj + j]);
         }
-        push("power_w".into(), &|k| s.mechanical_power_w[k + 1]);
+        push(&|k| s.mechanical_power_w[k + 1]);
     }
+    debug_assert!(names.next().is_none(), "a column for every name");
     cols
 }
 

@@ -10,7 +10,7 @@
 //! columns, their order and the number formatting are those of [`crate::output::write_csv`] /
 //! [`crate::output::write_npz`] on the full-rate record (tested bit for bit).
 
-use crate::output::{FileWrite, Temporary};
+use crate::output::{column_names, FileWrite, Temporary};
 use crate::sim::{shape_of, StepSink};
 use anyhow::{anyhow, Context, Result};
 use cpg::{CpgOutput, Drives};
@@ -239,38 +239,10 @@ impl TimeseriesStream {
         n_joints: usize,
         body: Option<(&RobotModel, &Sensors)>,
     ) -> Result<()> {
-        let mut names: Vec<String> = [
-            "t_s",
-            "drive_left",
-            "drive_right",
-            "drive_left_scheduled",
-            "drive_right_scheduled",
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-        names.extend((0..n_joints).map(|j| format!("psi_{j}_rad")));
-        names.extend((0..n_osc).map(|i| format!("x_hat_{i}")));
-        names.extend((0..n_osc).map(|i| format!("x_{i}")));
-        names.extend((0..n_osc).map(|i| format!("y_{i}")));
+        let body_joints = body.map(|(model, _)| model.n_joints());
+        let names = column_names(n_joints, n_osc, body_joints);
         if let Some((model, s)) = body {
             let nj = model.n_joints();
-            names.extend(
-                [
-                    "head_x_m",
-                    "head_y_m",
-                    "head_yaw_rad",
-                    "rz_averaged_rad",
-                    "com_x_m",
-                    "com_y_m",
-                ]
-                .iter()
-                .map(|s| s.to_string()),
-            );
-            names.extend((0..nj).map(|j| format!("q_{j}_rad")));
-            names.extend((0..nj).map(|j| format!("q_target_{j}_rad")));
-            names.extend((0..nj).map(|j| format!("torque_{j}_nm")));
-            names.push("power_w".into());
             let mut shape = ShapeSpool {
                 file: TempFile::create(self.tmp("timeseries.npz.shape"))?,
                 n_segments: s.segments.len(),
