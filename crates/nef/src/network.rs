@@ -412,17 +412,58 @@ impl Transform {
     }
 }
 
+/// How a connection's decoders are found (Nengo's `solver`; docs/semantics.md §3).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Solver {
+    /// Nengo's `LstsqL2`: `(AᵀA + m σ² I) D = AᵀY` with `σ = reg·max(A)`.
+    LstsqL2 {
+        /// Regularisation as a fraction of the largest activity (≥ 0).
+        reg: f64,
+    },
+    /// Nengo's `LstsqL2nz`: as `LstsqL2`, but neuron j's noise is
+    /// `σ_j = reg·max|A|·√(fraction of eval points where A_j ≠ 0)` (a never-active neuron gets
+    /// the largest σ_j).
+    LstsqL2nz {
+        /// Regularisation as a fraction of the largest activity (≥ 0).
+        reg: f64,
+    },
+    /// Decoders given as they are (Nengo's `NoSolver`): `n_pre × function size`, row-major.
+    Given(Vec<f64>),
+}
+
+impl Solver {
+    /// Nengo's default solver, `LstsqL2(reg=0.1)`.
+    pub const DEFAULT: Solver = Solver::LstsqL2 { reg: 0.1 };
+
+    /// Short description for messages.
+    pub fn describe(&self) -> String {
+        match self {
+            Solver::LstsqL2 { reg } => format!("LstsqL2(reg={reg})"),
+            Solver::LstsqL2nz { reg } => format!("LstsqL2nz(reg={reg})"),
+            Solver::Given(d) => format!("given decoders ({} values)", d.len()),
+        }
+    }
+}
+
 /// Description of a connection (Nengo's `Connection`).
 #[derive(Clone)]
 pub struct Connection {
     /// Function decoded from the pre (size of its output, function); `None` = identity.
     pub function: Option<(usize, VectorFn)>,
+    /// The function's values given at the eval points instead of a function (Nengo's
+    /// `function=<array>`): (function size, `m × size` row-major, one row per eval point of
+    /// the connection — [`Connection::eval_points`] if set, else the pre ensemble's). Only for
+    /// neural pres, and not together with [`Connection::function`].
+    pub targets: Option<(usize, Vec<f64>)>,
+    /// Eval points of this connection's decoder solve, in represented units (already scaled
+    /// by the radius; `m × pre dimensions`, row-major); `None` = the pre ensemble's.
+    pub eval_points: Option<Vec<f64>>,
     /// Transform applied after the function.
     pub transform: Transform,
     /// Synapse (default Lowpass(5 ms)).
     pub synapse: Synapse,
-    /// L2 regularisation of the LstsqL2 decoder solve (σ = reg·max(A)).
-    pub reg: f64,
+    /// Decoder solver (default `LstsqL2(reg=0.1)`).
+    pub solver: Solver,
     /// Solve for a full `n_pre × n_post` weight matrix (Nengo's `LstsqL2(weights=True)`):
     /// `W = E_post[:, post_slice]·T·D`, added straight into the post neurons' currents. Only for
     /// neural ensemble → neural ensemble connections; the default (false) keeps factored decoders.
@@ -435,9 +476,11 @@ impl Default for Connection {
     fn default() -> Self {
         Connection {
             function: None,
+            targets: None,
+            eval_points: None,
             transform: Transform::Identity,
             synapse: Synapse::DEFAULT,
-            reg: 0.1,
+            solver: Solver::DEFAULT,
             full_weights: false,
             label: String::new(),
         }
@@ -450,7 +493,9 @@ impl std::fmt::Debug for Connection {
             .field("function_size", &self.function.as_ref().map(|x| x.0))
             .field("transform", &self.transform)
             .field("synapse", &self.synapse)
-            .field("reg", &self.reg)
+            .field("targets", &self.targets.as_ref().map(|t| t.0))
+            .field("eval_points", &self.eval_points.as_ref().map(Vec::len))
+            .field("solver", &self.solver)
             .field("label", &self.label)
             .finish()
     }
@@ -490,9 +535,28 @@ impl Connection {
         self.full_weights = true;
         self
     }
-    /// Sets the solver regularisation.
+    /// Sets the solver's regularisation (an `LstsqL2` / `LstsqL2nz` keeps its kind; given
+    /// decoders become `LstsqL2`).
     pub fn reg(mut self, r: f64) -> Self {
-        self.reg = r;
+        self.solver = match self.solver {
+            Solver::LstsqL2nz { .. } => Solver::LstsqL2nz { reg: r },
+            _ => Solver::LstsqL2 { reg: r },
+        };
+        self
+    }
+    /// Sets the solver.
+    pub fn solver(mut self, s: Solver) -> Self {
+        self.solver = s;
+        self
+    }
+    /// Gives the function's values at the eval points instead of a function.
+    pub fn targets(mut self, size_out: usize, values: Vec<f64>) -> Self {
+        self.targets = Some((size_out, values));
+        self
+    }
+    /// Sets this connection's own eval points (represented units, `m × pre dimensions`).
+    pub fn eval_points(mut self, points: Vec<f64>) -> Self {
+        self.eval_points = Some(points);
         self
     }
     /// Sets the label.

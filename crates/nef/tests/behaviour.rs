@@ -420,3 +420,63 @@ fn rectified_linear_channels_decode_a_sine() {
         assert!(sim.counters().spikes > 0 || name == "RectifiedLinear");
     }
 }
+
+/// A connection's function given as values at the eval points gives the same decoders as the
+/// function itself; its own eval points change the solve; given decoders are used as they are;
+/// wrong sizes are errors that name the connection and the key.
+#[test]
+fn targets_eval_points_and_given_decoders() {
+    let build_with = |c: Connection| {
+        let mut net = Network::new();
+        let a = net.add_ensemble(Ensemble::new(40, 1).n_eval_points(200).seed(3));
+        let b = net.add_node(Node::passthrough(1));
+        net.connect(a, b, c);
+        build(&net, 0.001, 1, &opts(1).build)
+    };
+    let square = |x: &[f64]| vec![x[0] * x[0]];
+    let by_fn = build_with(Connection::new().function(1, square)).unwrap();
+    let ep = by_fn.ensembles[0].eval_points.clone();
+    let targets: Vec<f64> = ep.iter().map(|x| x * x).collect();
+    let by_values = build_with(Connection::new().targets(1, targets.clone())).unwrap();
+    assert_eq!(
+        by_fn.connections[0].decoders,
+        by_values.connections[0].decoders
+    );
+    assert_eq!(by_fn.connections[0].decoders.len(), 40);
+
+    let own: Vec<f64> = (0..50).map(|i| -1.0 + 2.0 * i as f64 / 49.0).collect();
+    let own_t: Vec<f64> = own.iter().map(|x| x * x).collect();
+    let by_own = build_with(Connection::new().eval_points(own.clone()).targets(1, own_t)).unwrap();
+    assert_ne!(
+        by_own.connections[0].decoders,
+        by_fn.connections[0].decoders
+    );
+    let by_own_fn = build_with(Connection::new().eval_points(own).function(1, square)).unwrap();
+    assert_eq!(
+        by_own.connections[0].decoders,
+        by_own_fn.connections[0].decoders
+    );
+
+    let given: Vec<f64> = (0..40).map(|j| j as f64 * 1e-3).collect();
+    let m = build_with(Connection::new().solver(Solver::Given(given.clone()))).unwrap();
+    assert_eq!(m.connections[0].decoders, given);
+    assert!(m.connections[0].solver_rmses.is_empty());
+
+    let e = build_with(Connection::new().targets(1, targets[..10].to_vec()))
+        .err()
+        .expect("an error");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("connection 0") && msg.contains("function"),
+        "{msg}"
+    );
+    assert!(msg.contains("200 eval points"), "{msg}");
+    let e = build_with(Connection::new().solver(Solver::Given(vec![0.0; 3])))
+        .err()
+        .expect("an error");
+    assert!(e.to_string().contains("40 neurons"), "{e}");
+    let e = build_with(Connection::new().solver(Solver::LstsqL2nz { reg: f64::NAN }))
+        .err()
+        .expect("an error");
+    assert!(e.to_string().contains("reg"), "{e}");
+}

@@ -142,6 +142,61 @@ fn lif_voltage_traces_match_nengo() {
     }
 }
 
+/// LstsqL2nz: per-neuron noise from the fraction of eval points where each neuron is active;
+/// an ensemble with narrow tuning (high intercepts) so the fractions differ a lot.
+#[test]
+fn lstsq_l2nz_decoders_match_nengo() {
+    let mut net = Network::new();
+    let e = net.add_ensemble(
+        Ensemble::new(50, 1)
+            .n_eval_points(300)
+            .intercepts(Dist::uniform(0.3, 0.95))
+            .eval_points(Dist::uniform(-0.8, 0.8)),
+    );
+    net.probe(Probe::decoded(e));
+    let opts = BuildOptions {
+        cache: CachePolicy::Disabled,
+        progress: None,
+        cancel: None,
+    };
+    let model = build(&net, 0.001, 9, &opts).unwrap();
+    let ens = &model.ensembles[0];
+    let a = nef::builder::activities(ens);
+    let (m, n) = (a.nrows(), a.ncols());
+    let rows: Vec<Vec<f64>> = (0..m)
+        .map(|i| (0..n).map(|j| a[(i, j)]).collect())
+        .collect();
+    let y: Vec<f64> = ens.eval_points.iter().map(|x| x * x).collect();
+    let yrows: Vec<Vec<f64>> = y.iter().map(|v| vec![*v]).collect();
+    let zero_cols = (0..n).filter(|&j| (0..m).all(|i| a[(i, j)] == 0.0)).count();
+    assert!(zero_cols > 0, "the test wants some never-active neurons");
+    for &reg in &[0.1, 0.02] {
+        let r = nengo(
+            json!({"cmd": "decoders", "activities": rows, "targets": yrows,
+                             "reg": reg, "solver": "LstsqL2nz"}),
+        );
+        let want = matf(&r["decoders"]);
+        let got = nef::builder::lstsq_l2nz(a.as_ref(), &[&y], &[1], reg).unwrap();
+        let plain = nef::builder::lstsq_l2(a.as_ref(), &[&y], &[1], reg).unwrap();
+        let scale = want.iter().flatten().fold(0.0f64, |s, v| s.max(v.abs()));
+        let mut differs = 0.0f64;
+        for (j, w) in want.iter().enumerate() {
+            assert!(
+                (got[0].0[j] - w[0]).abs() <= 1e-7 * scale,
+                "reg {reg} decoder {j}: {} vs Nengo {}",
+                got[0].0[j],
+                w[0]
+            );
+            differs = differs.max((plain[0].0[j] - w[0]).abs());
+        }
+        assert!(
+            differs > 1e-4 * scale,
+            "LstsqL2 would pass too: the test cannot tell"
+        );
+        assert!(rel_close(got[0].1[0], vecf(&r["rmses"])[0], 1e-6));
+    }
+}
+
 #[test]
 fn decoders_match_nengo_for_identical_activities() {
     // activities and eval points from a nef-built ensemble, targets from two functions

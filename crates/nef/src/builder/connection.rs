@@ -29,12 +29,22 @@ pub(crate) fn build_connections(
         let post_size = endpoint_size(net, &post.target)?;
         let pre_slice = resolve_slice(&name, &pre.slice, pre_size)?;
         let post_slice = resolve_slice(&name, &post.slice, post_size)?;
-        if !(c.reg.is_finite() && c.reg >= 0.0) {
-            return Err(invalid(&name, "reg", c.reg, "finite, >= 0"));
+        if let Solver::LstsqL2 { reg } | Solver::LstsqL2nz { reg } = c.solver {
+            if !(reg.is_finite() && reg >= 0.0) {
+                return Err(invalid(&name, "reg", reg, "finite, >= 0"));
+            }
         }
-        let fsize = match &c.function {
-            Some((s, _)) => *s,
-            None => pre_slice.len(),
+        let fsize = match (&c.function, &c.targets) {
+            (Some(_), Some(_)) => {
+                return Err(invalid(
+                    &name,
+                    "function",
+                    "both a function and target values",
+                    "one of them",
+                ))
+            }
+            (Some((s, _)), None) | (None, Some((s, _))) => *s,
+            (None, None) => pre_slice.len(),
         };
         let size_out = transform_shape(&name, &c.transform, fsize)?;
         if size_out != post_slice.len() {
@@ -109,14 +119,86 @@ pub(crate) fn build_connections(
             }
             Target::Node(n) => Sink::NodeIn(n.0, post_slice),
         };
+        let decoded = matches!(pre.target, Target::Ensemble(e) if ensembles[e.0].neuron.is_some());
+        if !decoded {
+            for (field, given) in [
+                ("function", c.targets.is_some()),
+                ("eval_points", c.eval_points.is_some()),
+                ("solver", !matches!(c.solver, Solver::LstsqL2 { .. })),
+            ] {
+                if given {
+                    return Err(invalid(
+                        &name,
+                        field,
+                        match field {
+                            "function" => "target values".to_string(),
+                            "solver" => c.solver.describe(),
+                            _ => "given".to_string(),
+                        },
+                        "only on a connection from a neural ensemble (others apply their function exactly)",
+                    ));
+                }
+            }
+        }
         let source = match pre.target {
-            Target::Ensemble(e) if ensembles[e.0].neuron.is_some() => {
+            Target::Ensemble(e) if decoded => {
+                let ens = &ensembles[e.0];
+                let (m, d) = (ens.eval_points.len() / ens.dimensions, ens.dimensions);
+                let m = match &c.eval_points {
+                    Some(p) => {
+                        if p.is_empty() || p.len() % d != 0 {
+                            return Err(invalid(
+                                &name,
+                                "eval_points",
+                                format!("{} values", p.len()),
+                                &format!("a non-empty m x {d} array (pre dimensions {d})"),
+                            ));
+                        }
+                        if let Some(x) = p.iter().find(|x| !x.is_finite()) {
+                            return Err(invalid(&name, "eval_points", x, "finite values"));
+                        }
+                        p.len() / d
+                    }
+                    None => m,
+                };
+                if let Some((s, t)) = &c.targets {
+                    if t.len() != m * s {
+                        return Err(invalid(
+                            &name,
+                            "function",
+                            format!("{} target values", t.len()),
+                            &format!("{m} eval points x {s} values = {}", m * s),
+                        ));
+                    }
+                    if let Some(x) = t.iter().find(|x| !x.is_finite()) {
+                        return Err(invalid(&name, "function", x, "finite target values"));
+                    }
+                }
+                if let Solver::Given(dec) = &c.solver {
+                    if dec.len() != ens.n_neurons * fsize {
+                        return Err(invalid(
+                            &name,
+                            "solver",
+                            c.solver.describe(),
+                            &format!(
+                                "decoders of {} neurons x {fsize} values = {}",
+                                ens.n_neurons,
+                                ens.n_neurons * fsize
+                            ),
+                        ));
+                    }
+                    if let Some(x) = dec.iter().find(|x| !x.is_finite()) {
+                        return Err(invalid(&name, "solver", x, "finite decoders"));
+                    }
+                }
                 jobs[e.0].push(DecodeJob {
                     owner: name.clone(),
                     slice: pre_slice,
                     function: c.function.clone(),
-                    reg: c.reg,
-                    targets: vec![],
+                    solver: c.solver.clone(),
+                    eval_points: c.eval_points.clone(),
+                    targets: c.targets.as_ref().map(|t| t.1.clone()).unwrap_or_default(),
+                    given_targets: c.targets.is_some(),
                     fsize,
                     decoders: vec![],
                     rmses: vec![],
@@ -166,6 +248,7 @@ pub(crate) fn build_connections(
             size_out,
             filter_a,
             solver_rmses: vec![],
+            decoders: vec![],
         });
     }
     Ok((conns, conn_jobs))
@@ -216,6 +299,7 @@ pub(crate) fn fold_decoders(
             }
             conn.source = Source::Decoded { ens: e, weights: w };
             conn.solver_rmses = job.rmses.clone();
+            conn.decoders = std::mem::take(&mut job.decoders);
         }
     }
     Ok(())

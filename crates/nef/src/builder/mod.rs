@@ -16,7 +16,7 @@ pub use model::{
     BuildOptions, BuildStats, BuiltConnection, BuiltEnsemble, BuiltProbe, CachePolicy, Model,
     ProbeSource, ProgressFn, Signal, Sink, Source,
 };
-pub use solve::{activities, clear_upper_simd_state, lstsq_l2, Solved};
+pub use solve::{activities, activities_at, clear_upper_simd_state, lstsq_l2, lstsq_l2nz, Solved};
 pub use validate::apply_transform;
 pub(crate) use validate::check_output;
 

@@ -152,8 +152,12 @@ pub struct BuiltConnection {
     pub size_out: usize,
     /// Lowpass coefficient a = e^{-dt/τ} (ZOH), or `None` for `synapse=None`.
     pub filter_a: Option<f64>,
-    /// RMS decoding error per function output over the eval points (decoded sources only).
+    /// RMS decoding error per function output over the eval points (decoded sources only;
+    /// empty for given decoders).
     pub solver_rmses: Vec<f64>,
+    /// The solved decoders before the transform, `n_pre × function size` row-major (Nengo's
+    /// decoders; decoded sources only, else empty).
+    pub decoders: Vec<f64>,
 }
 
 /// What a built probe records.

@@ -19,9 +19,13 @@ pub(crate) struct DecodeJob {
     pub(crate) owner: String,
     pub(crate) slice: Range<usize>,
     pub(crate) function: Option<(usize, VectorFn)>,
-    pub(crate) reg: f64,
-    /// Filled in: m × fsize targets.
+    pub(crate) solver: Solver,
+    /// The connection's own eval points (represented units, m × d), or `None` for the
+    /// ensemble's.
+    pub(crate) eval_points: Option<Vec<f64>>,
+    /// m × fsize targets: given (`given_targets`) or filled in by [`compute_targets`].
     pub(crate) targets: Vec<f64>,
+    pub(crate) given_targets: bool,
     pub(crate) fsize: usize,
     /// Filled in: decoders n × fsize, and rmses.
     pub(crate) decoders: Vec<f64>,
@@ -29,13 +33,17 @@ pub(crate) struct DecodeJob {
 }
 
 pub(crate) fn compute_targets(ens: &BuiltEnsemble, job: &mut DecodeJob) -> Result<(), BuildError> {
+    if job.given_targets {
+        return Ok(());
+    }
     let d = ens.dimensions;
-    let m = ens.eval_points.len() / d;
+    let points = job.eval_points.as_deref().unwrap_or(&ens.eval_points);
+    let m = points.len() / d;
     let w = job.slice.len();
     job.targets.clear();
     job.targets.reserve(m * job.fsize);
     for i in 0..m {
-        let x = &ens.eval_points[i * d + job.slice.start..i * d + job.slice.start + w];
+        let x = &points[i * d + job.slice.start..i * d + job.slice.start + w];
         match &job.function {
             None => job.targets.extend_from_slice(x),
             Some((fsize, f)) => {
@@ -71,13 +79,19 @@ pub(crate) fn ensemble_key(ens: &BuiltEnsemble) -> KeyHasher {
 
 /// Activity matrix `A (m × n)` in Hz of an ensemble over its eval points.
 pub fn activities(ens: &BuiltEnsemble) -> Mat<f64> {
+    activities_at(ens, &ens.eval_points)
+}
+
+/// Activity matrix `A (m × n)` in Hz of an ensemble at the given points (represented units,
+/// `m × d` row-major).
+pub fn activities_at(ens: &BuiltEnsemble, points: &[f64]) -> Mat<f64> {
     let d = ens.dimensions;
-    let m = ens.eval_points.len() / d;
+    let m = points.len() / d;
     let n = ens.n_neurons;
     let t = ens.neuron.as_ref().expect("neural ensemble");
     // eval points column by column, so the inner loop over eval points is contiguous
     let ep_cols: Vec<Vec<f64>> = (0..d)
-        .map(|k| (0..m).map(|i| ens.eval_points[i * d + k]).collect())
+        .map(|k| (0..m).map(|i| points[i * d + k]).collect())
         .collect();
     let mut a = Mat::<f64>::zeros(m, n);
     for j in 0..n {
@@ -129,7 +143,22 @@ pub fn lstsq_l2(
     widths: &[usize],
     reg: f64,
 ) -> Result<Vec<Solved>, String> {
-    lstsq_l2_cancellable(a, targets, widths, reg, &|| false).map_err(|e| match e {
+    lstsq_l2_cancellable(a, targets, widths, reg, false, &|| false).map_err(|e| match e {
+        SolveStop::Failed(reason) => reason,
+        SolveStop::Cancelled => "cancelled".to_string(),
+    })
+}
+
+/// Nengo's `LstsqL2nz` with a Cholesky solve: as [`lstsq_l2`], but with one noise level per
+/// neuron, `σ_j = reg·max|A|·√(fraction of rows where A_ij ≠ 0)` (a never-active neuron gets the
+/// largest σ_j), added as `m σ_j²` to the Gram matrix's diagonal.
+pub fn lstsq_l2nz(
+    a: faer::MatRef<'_, f64>,
+    targets: &[&[f64]],
+    widths: &[usize],
+    reg: f64,
+) -> Result<Vec<Solved>, String> {
+    lstsq_l2_cancellable(a, targets, widths, reg, true, &|| false).map_err(|e| match e {
         SolveStop::Failed(reason) => reason,
         SolveStop::Cancelled => "cancelled".to_string(),
     })
@@ -143,13 +172,15 @@ enum SolveStop {
     Cancelled,
 }
 
-/// [`lstsq_l2`], asking `cancelled()` before the Gram matrix, before its factorisation and
-/// before the solve (the same arithmetic, so the same bits).
+/// [`lstsq_l2`] (or [`lstsq_l2nz`] when `nonzero`), asking `cancelled()` before the Gram
+/// matrix, before its factorisation and before the solve (the same arithmetic, so the same
+/// bits).
 fn lstsq_l2_cancellable(
     a: faer::MatRef<'_, f64>,
     targets: &[&[f64]],
     widths: &[usize],
     reg: f64,
+    nonzero: bool,
     cancelled: &dyn Fn() -> bool,
 ) -> Result<Vec<Solved>, SolveStop> {
     if cancelled() {
@@ -158,9 +189,23 @@ fn lstsq_l2_cancellable(
     let (m, n) = (a.nrows(), a.ncols());
     let max_a = (0..n)
         .flat_map(|j| (0..m).map(move |i| (i, j)))
-        .map(|(i, j)| a[(i, j)])
+        .map(|(i, j)| if nonzero { a[(i, j)].abs() } else { a[(i, j)] })
         .fold(0.0_f64, f64::max);
     let sigma = reg * max_a;
+    // LstsqL2nz: σ_j = σ·√(fraction of nonzero activities of neuron j); zeros take the maximum
+    let sigma_nz: Vec<f64> = if nonzero {
+        let mut s: Vec<f64> = (0..n)
+            .map(|j| {
+                let nz = (0..m).filter(|&i| a[(i, j)] != 0.0).count();
+                sigma * (nz as f64 / m as f64).sqrt()
+            })
+            .collect();
+        let top = s.iter().copied().fold(0.0_f64, f64::max);
+        s.iter_mut().filter(|x| **x == 0.0).for_each(|x| *x = top);
+        s
+    } else {
+        Vec::new()
+    };
     let mut g = Mat::<f64>::zeros(n, n);
     faer::linalg::matmul::triangular::matmul(
         g.as_mut(),
@@ -173,9 +218,15 @@ fn lstsq_l2_cancellable(
         1.0,
         Par::Seq,
     );
-    let lam = m as f64 * sigma * sigma;
-    for i in 0..n {
-        g[(i, i)] += lam;
+    if nonzero {
+        for (i, s) in sigma_nz.iter().enumerate() {
+            g[(i, i)] += m as f64 * (s * s);
+        }
+    } else {
+        let lam = m as f64 * sigma * sigma;
+        for i in 0..n {
+            g[(i, i)] += lam;
+        }
     }
     if cancelled() {
         clear_upper_simd_state();
@@ -256,7 +307,9 @@ fn lstsq_l2_cancellable(
     Ok(out)
 }
 
-/// Solves every decode job of one ensemble, through the cache where possible.
+/// Solves every decode job of one ensemble, through the cache where possible. Jobs with given
+/// decoders take them as they are; the others are grouped by solver, regularisation and eval
+/// points, and each group shares one activity matrix and one factorisation.
 pub(crate) fn solve_ensemble(
     ens: &BuiltEnsemble,
     jobs: &mut [DecodeJob],
@@ -269,9 +322,26 @@ pub(crate) fn solve_ensemble(
     let mut missing = Vec::new();
     let mut hits = 0;
     for (k, job) in jobs.iter_mut().enumerate() {
+        if let Solver::Given(dec) = &job.solver {
+            job.decoders = dec.clone();
+            job.rmses = Vec::new();
+            keys.push([0; 32]);
+            continue;
+        }
         compute_targets(ens, job)?;
         let mut h = base.clone();
-        h.f64s(&[job.reg]).u64(job.fsize as u64).f64s(&job.targets);
+        let reg = match job.solver {
+            Solver::LstsqL2 { reg } | Solver::LstsqL2nz { reg } => reg,
+            Solver::Given(_) => unreachable!("handled above"),
+        };
+        h.f64s(&[reg]).u64(job.fsize as u64).f64s(&job.targets);
+        // (the plain LstsqL2 key over the ensemble's eval points is unchanged from before)
+        if matches!(job.solver, Solver::LstsqL2nz { .. }) {
+            h.str("LstsqL2nz");
+        }
+        if let Some(p) = &job.eval_points {
+            h.str("eval_points").f64s(p);
+        }
         let key = h.finish();
         // an entry holds the n × fsize decoders followed by one row of rmses
         let cached = cache.and_then(|c| c.get(&key, n + 1, job.fsize));
@@ -289,28 +359,55 @@ pub(crate) fn solve_ensemble(
         return Ok((hits, 0, 0.0));
     }
     let t0 = Instant::now();
-    let a = activities(ens);
-    // group the missing jobs by regularisation (each distinct reg needs its own factorisation)
-    let mut regs: Vec<f64> = missing.iter().map(|&k| jobs[k].reg).collect();
-    regs.sort_by(f64::total_cmp);
-    regs.dedup();
-    for reg in regs {
-        let group: Vec<usize> = missing
-            .iter()
-            .copied()
-            .filter(|&k| jobs[k].reg == reg)
-            .collect();
+    // groups of missing jobs that share the activity matrix and the factorisation
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    for &k in &missing {
+        let same = |g: &Vec<usize>| {
+            let j0 = &jobs[g[0]];
+            j0.solver == jobs[k].solver && j0.eval_points == jobs[k].eval_points
+        };
+        match groups.iter_mut().find(|g| same(g)) {
+            Some(g) => g.push(k),
+            None => groups.push(vec![k]),
+        }
+    }
+    // the ensemble's own activities, computed once if some group needs them
+    let mut own: Option<Mat<f64>> = None;
+    for group in groups {
+        let j0 = &jobs[group[0]];
+        let (reg, nonzero) = match j0.solver {
+            Solver::LstsqL2 { reg } => (reg, false),
+            Solver::LstsqL2nz { reg } => (reg, true),
+            Solver::Given(_) => unreachable!("given decoders are not solved"),
+        };
+        let conn_a;
+        let a = match &j0.eval_points {
+            Some(p) => {
+                conn_a = activities_at(ens, p);
+                &conn_a
+            }
+            None => own.get_or_insert_with(|| activities(ens)),
+        };
+        if (0..a.ncols()).all(|j| (0..a.nrows()).all(|i| a[(i, j)] == 0.0)) {
+            return Err(BuildError::SolverFailed {
+                object: j0.owner.clone(),
+                reason: format!(
+                    "the activities of {} are all zero at the eval points (no eval point lies in \
+                     any neuron's firing range)",
+                    ens.name
+                ),
+            });
+        }
         let targets: Vec<&[f64]> = group.iter().map(|&k| jobs[k].targets.as_slice()).collect();
         let widths: Vec<usize> = group.iter().map(|&k| jobs[k].fsize).collect();
-        let solved = lstsq_l2_cancellable(a.as_ref(), &targets, &widths, reg, cancelled).map_err(
-            |e| match e {
-                SolveStop::Failed(reason) => BuildError::SolverFailed {
-                    object: ens.name.clone(),
-                    reason,
-                },
-                SolveStop::Cancelled => BuildError::Cancelled,
+        let solved = lstsq_l2_cancellable(a.as_ref(), &targets, &widths, reg, nonzero, cancelled)
+            .map_err(|e| match e {
+            SolveStop::Failed(reason) => BuildError::SolverFailed {
+                object: ens.name.clone(),
+                reason,
             },
-        )?;
+            SolveStop::Cancelled => BuildError::Cancelled,
+        })?;
         for (&k, (dec, rmses)) in group.iter().zip(solved) {
             if let Some(c) = cache {
                 let mut data = dec.clone();

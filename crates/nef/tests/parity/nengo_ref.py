@@ -236,7 +236,11 @@ def cmd_decoders(args):
     if A.max() <= 0.0:
         # sigma = reg * max(A) would be 0 and A^T A singular: Nengo's Cholesky would fail.
         raise InputError("key 'activities' must have a positive maximum (some active neuron)")
-    X, info = nengo.solvers.LstsqL2(reg=reg)(A, Y)
+    solver = args.get("solver", "LstsqL2")
+    solvers = {"LstsqL2": nengo.solvers.LstsqL2, "LstsqL2nz": nengo.solvers.LstsqL2nz}
+    if solver not in solvers:
+        raise InputError(f"key 'solver' = {solver!r} must be one of {sorted(solvers)}")
+    X, info = solvers[solver](reg=reg)(A, Y)
     return {"decoders": _floats(X), "rmses": _floats(np.atleast_1d(info["rmses"]))}
 
 
