@@ -142,8 +142,11 @@ pub struct Ensemble {
     pub max_rates: Dist,
     /// Intercepts in represented units / radius (default Uniform(−1, 0.9)).
     pub intercepts: Dist,
-    /// Encoders (default ScatteredHypersphere surface); rows are normalised.
+    /// Encoders (default ScatteredHypersphere surface); rows are normalised unless
+    /// `normalize_encoders` is false.
     pub encoders: Dist,
+    /// Scale each encoder to unit length (Nengo's `normalize_encoders`, default true).
+    pub normalize_encoders: bool,
     /// Evaluation points for decoder solving, in the unit ball (scaled by the radius).
     pub eval_points: Dist,
     /// Number of eval points; `None` = Nengo's `max(clip(500 d, 750, 2500), 2 n)`.
@@ -170,6 +173,7 @@ impl Ensemble {
             max_rates: Dist::uniform(200.0, 400.0),
             intercepts: Dist::uniform(-1.0, 0.9),
             encoders: Dist::ScatteredHypersphere { surface: true },
+            normalize_encoders: true,
             eval_points: Dist::ScatteredHypersphere { surface: false },
             n_eval_points: None,
             gain: None,

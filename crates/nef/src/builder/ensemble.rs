@@ -118,6 +118,12 @@ pub(crate) fn build_ensemble(
     for i in 0..n {
         let row = &mut encoders[i * d..(i + 1) * d];
         let norm = row.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !e.normalize_encoders {
+            if let Some(v) = row.iter().find(|v| !v.is_finite()) {
+                return Err(invalid(obj, &format!("encoders[{i}]"), v, "finite values"));
+            }
+            continue;
+        }
         if !(norm.is_finite() && norm > 0.0) {
             return Err(invalid(
                 obj,
