@@ -1,5 +1,18 @@
-"""scpg: spiking central pattern generators on a fast Rust NEF core, from Python."""
+"""scpg: spiking central pattern generators on a fast Rust NEF core, from Python.
+
+`scpg.Simulator` is a Nengo backend (a drop-in for `nengo.Simulator`); see python/README.md.
+"""
 
 from ._scpg import __version__
 
-__all__ = ["__version__"]
+
+def __getattr__(name):
+    # Nengo is imported only when the backend is used, so the app functions work without it
+    if name in ("Simulator", "UnsupportedError"):
+        from . import simulator
+
+        return getattr(simulator, name)
+    raise AttributeError(f"module 'scpg' has no attribute {name!r}")
+
+
+__all__ = ["__version__", "Simulator", "UnsupportedError"]

@@ -1,0 +1,503 @@
+"""Translation of a `nengo.Network` into the plain description that `nef` builds.
+
+What is drawn here, and how: the per-object seeds come from Nengo's own `seed_network`, and each
+distribution (encoders, max_rates, intercepts, eval_points, initial voltages, transforms) is
+sampled by the Nengo distribution object itself with a `RandomState` seeded exactly as Nengo's
+builder seeds it, in the builder's order. So a seed gives the same encoders, rates, intercepts and
+eval points as `nengo.Simulator`. Everything downstream - gains and biases from max_rates and
+intercepts, encoder normalisation, activities, decoder solves, the simulation - is computed by
+`nef` in Rust. Functions of decoded connections are evaluated here at the eval points (as Nengo
+does), once, and handed over as target values.
+
+Anything that cannot be simulated faithfully raises `UnsupportedError`, naming the object, the
+parameter and its value.
+"""
+
+import numpy as np
+
+import nengo
+from nengo.builder.ensemble import gen_eval_points
+from nengo.builder.network import seed_network
+from nengo.dists import Distribution, get_samples
+from nengo.exceptions import BuildError, SimulationError
+from nengo.utils.least_squares_solvers import Cholesky
+
+
+class UnsupportedError(BuildError):
+    """An object or parameter that the scpg backend cannot simulate faithfully."""
+
+    def __init__(self, obj, param, value, hint=""):
+        msg = f"{obj}: {param} = {value!r} is not supported by the scpg backend"
+        if hint:
+            msg += f" ({hint})"
+        super().__init__(msg)
+        self.obj, self.param, self.value = obj, param, value
+
+
+def _f64(x):
+    return np.ascontiguousarray(x, dtype=np.float64)
+
+
+def _indices(slc, size):
+    """The indices a Nengo slice (None, slice object or list of ints) selects from `size`
+    values."""
+    if slc is None:
+        return np.arange(size)
+    return np.arange(size)[slc]
+
+
+def _as_range(idx):
+    """(start, stop) when `idx` is a contiguous increasing run, else None."""
+    if len(idx) == 0:
+        return None
+    if np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return (int(idx[0]), int(idx[0]) + len(idx))
+    return None
+
+
+def _synapse(syn, obj):
+    """A Nengo synapse as a description tuple (None = no filter)."""
+    if syn is None:
+        return None
+    if isinstance(syn, nengo.synapses.Alpha) and type(syn) is nengo.synapses.Alpha:
+        return ("alpha", float(syn.tau))
+    if type(syn) is nengo.synapses.Lowpass:
+        return ("lowpass", float(syn.tau))
+    if type(syn) is nengo.synapses.LinearFilter:
+        if syn.method != "zoh":
+            raise UnsupportedError(
+                obj, "synapse.method", syn.method, "only zero-order hold ('zoh')"
+            )
+        return (
+            "linear",
+            _f64(np.atleast_1d(syn.num)),
+            _f64(np.atleast_1d(syn.den)),
+            bool(syn.analog),
+        )
+    raise UnsupportedError(
+        obj, "synapse", syn, "supported: None, Lowpass, Alpha, LinearFilter"
+    )
+
+
+def _neuron(nt, ens):
+    """A Nengo neuron type as a description dict."""
+    t = type(nt)
+    if t is nengo.Direct:
+        return {"type": "Direct"}
+    if t is nengo.LIF:
+        return {
+            "type": "LIF",
+            "tau_rc": float(nt.tau_rc),
+            "tau_ref": float(nt.tau_ref),
+            "min_voltage": float(nt.min_voltage),
+            "amplitude": float(nt.amplitude),
+        }
+    if t is nengo.LIFRate:
+        return {
+            "type": "LIFRate",
+            "tau_rc": float(nt.tau_rc),
+            "tau_ref": float(nt.tau_ref),
+            "amplitude": float(nt.amplitude),
+        }
+    if t is nengo.RectifiedLinear:
+        return {"type": "RectifiedLinear", "amplitude": float(nt.amplitude)}
+    if t is nengo.SpikingRectifiedLinear:
+        return {"type": "SpikingRectifiedLinear", "amplitude": float(nt.amplitude)}
+    raise UnsupportedError(
+        ens,
+        "neuron_type",
+        nt,
+        "supported: LIF, LIFRate, RectifiedLinear, SpikingRectifiedLinear, Direct",
+    )
+
+
+class Translation:
+    """The description of one network, and what the Simulator needs to map results back."""
+
+    def __init__(self, network, dt, seeds, seeded):
+        self.network = network
+        self.dt = dt
+        self.seeds = seeds
+        self.ens_index = {}
+        self.node_index = {}
+        self.conn_index = {}
+        self.probe_index = {}
+        self.ens_info = {}  # ens -> dict(max_rates, intercepts, eval_points)
+        self.conn_info = {}  # conn -> dict(eval_points, transform, kind)
+        self.probe_slices = {}  # probe -> index array applied in Python, or None
+        self.processes = []  # (node, step-function holder) rebuilt on reset
+        self.desc = {"ensembles": [], "nodes": [], "connections": [], "probes": []}
+
+    # ------------------------------------------------------------------ ensembles
+    def ensemble(self, ens):
+        if ens.noise is not None:
+            raise UnsupportedError(ens, "noise", ens.noise)
+        neuron = _neuron(ens.neuron_type, ens)
+        rng = np.random.RandomState(self.seeds[ens])
+        # the unit-ball points; nef multiplies them by the radius like Nengo does
+        unit_ep = gen_eval_points(ens, ens.eval_points, rng=rng, scale_eval_points=False)
+        d = {
+            "label": ens.label or str(ens),
+            "n_neurons": ens.n_neurons,
+            "dimensions": ens.dimensions,
+            "radius": float(ens.radius),
+            "neuron": neuron,
+            "normalize_encoders": bool(ens.normalize_encoders),
+            "eval_points": _f64(unit_ep),
+            "seed": int(self.seeds[ens]),
+        }
+        info = {"eval_points": _f64(unit_ep) * ens.radius}
+        if neuron["type"] != "Direct":
+            if isinstance(ens.encoders, Distribution):
+                enc = get_samples(ens.encoders, ens.n_neurons, ens.dimensions, rng=rng)
+            else:
+                enc = np.array(ens.encoders, dtype=np.float64, ndmin=2)
+            d["encoders"] = _f64(enc)
+            if ens.gain is not None and ens.bias is not None:
+                gain = get_samples(ens.gain, ens.n_neurons, rng=rng)
+                bias = get_samples(ens.bias, ens.n_neurons, rng=rng)
+                d["gain"], d["bias"] = _f64(gain), _f64(bias)
+                info["max_rates"], info["intercepts"] = ens.neuron_type.max_rates_intercepts(
+                    _f64(gain), _f64(bias)
+                )
+            elif ens.gain is not None or ens.bias is not None:
+                raise BuildError(
+                    f"gain or bias set for {ens}, but not both. Solving for one given the "
+                    "other is not implemented."
+                )
+            else:
+                max_rates = get_samples(ens.max_rates, ens.n_neurons, rng=rng)
+                intercepts = get_samples(ens.intercepts, ens.n_neurons, rng=rng)
+                d["max_rates"], d["intercepts"] = _f64(max_rates), _f64(intercepts)
+                info["max_rates"], info["intercepts"] = d["max_rates"], d["intercepts"]
+            # the neurons' initial state, from the ensemble's second stream (Nengo: seed + 1)
+            state = ens.neuron_type.make_state(
+                ens.n_neurons, rng=np.random.RandomState(self.seeds[ens] + 1)
+            )
+            for key, value in state.items():
+                if key == "voltage":
+                    d["initial_voltage"] = _f64(value)
+                elif key == "refractory_time":
+                    if np.any(np.asarray(value) != 0):
+                        raise UnsupportedError(
+                            ens,
+                            "neuron_type.initial_state['refractory_time']",
+                            ens.neuron_type.initial_state.get("refractory_time"),
+                            "refractory times start at 0",
+                        )
+                else:
+                    raise UnsupportedError(ens, "neuron_type state", key)
+        self.ens_index[ens] = len(self.desc["ensembles"])
+        self.ens_info[ens] = info
+        self.desc["ensembles"].append(d)
+
+    # ------------------------------------------------------------------ nodes
+    def node(self, node, process_rng):
+        size_in, size_out = node.size_in, node.size_out
+        d = {
+            "label": node.label or str(node),
+            "size_in": size_in,
+            "size_out": size_out,
+        }
+        out = node.output
+        if out is None:
+            d["kind"] = "passthrough"
+        elif isinstance(out, nengo.Process):
+            holder = _ProcessStep(node, out, self.dt)
+            holder.make(process_rng)
+            self.processes.append(holder)
+            d["kind"] = "time_input" if size_in > 0 else "time"
+            d["fn"] = holder.call_tx if size_in > 0 else holder.call_t
+        elif callable(out):
+            d["kind"] = "time_input" if size_in > 0 else "time"
+            d["fn"] = _node_fn(node, out, size_in, size_out)
+        else:
+            d["kind"] = "constant"
+            d["value"] = _f64(np.ravel(out))
+        self.node_index[node] = len(self.desc["nodes"])
+        self.desc["nodes"].append(d)
+
+    # ------------------------------------------------------------------ connections
+    def _end(self, obj, conn):
+        if isinstance(obj, nengo.Ensemble):
+            return ("ens", self.ens_index[obj]), obj.size_in
+        if isinstance(obj, nengo.ensemble.Neurons):
+            if isinstance(obj.ensemble.neuron_type, nengo.Direct):
+                raise BuildError(f"{conn}: Direct-mode ensembles have no neurons")
+            return ("neurons", self.ens_index[obj.ensemble]), obj.size_in
+        if isinstance(obj, nengo.Node):
+            return ("node", self.node_index[obj]), None
+        raise UnsupportedError(conn, "pre/post", obj, "learning-rule ends are not supported")
+
+    def connection(self, conn):
+        if conn.learning_rule_type is not None:
+            raise UnsupportedError(conn, "learning_rule_type", conn.learning_rule_type)
+        rng = np.random.RandomState(self.seeds[conn])
+        pre_obj, post_obj = conn.pre_obj, conn.post_obj
+        pre, _ = self._end(pre_obj, conn)
+        post, _ = self._end(post_obj, conn)
+        pre_size = pre_obj.size_out
+        post_size = post_obj.size_in
+        pre_idx = _indices(conn.pre_slice, pre_size)
+        post_idx = _indices(conn.post_slice, post_size)
+        size_mid = conn.size_mid
+        decoded = (
+            isinstance(pre_obj, nengo.Ensemble)
+            and not isinstance(pre_obj.neuron_type, nengo.Direct)
+        )
+        d = {
+            "label": conn.label or str(conn),
+            "pre": pre,
+            "post": post,
+            "synapse": _synapse(conn.synapse, conn),
+            "weights": False,
+            "size_mid": size_mid,
+        }
+        info = {"eval_points": None, "decoded": decoded}
+        solver = conn.solver
+        if decoded:
+            d["weights"] = bool(solver.weights)
+            if conn.eval_points is None:
+                ep = self.ens_info[pre_obj]["eval_points"]
+            else:
+                ep = _f64(
+                    gen_eval_points(
+                        pre_obj, conn.eval_points, rng=rng, scale_eval_points=conn.scale_eval_points
+                    )
+                )
+                d["eval_points"] = ep
+            info["eval_points"] = ep
+            d["targets"] = _f64(_targets(conn, ep, size_mid))
+            d["solver"] = _solver(solver, conn)
+            if solver.weights and not isinstance(post_obj, nengo.Ensemble):
+                raise BuildError(f"{conn}: weight solvers only work for ensemble to ensemble")
+        else:
+            if type(solver) is not nengo.solvers.LstsqL2 or solver.weights:
+                if not isinstance(pre_obj, nengo.Ensemble) or solver.weights:
+                    # Nengo ignores the solver of connections it does not decode (from nodes,
+                    # neurons and Direct ensembles), except weight solvers
+                    if solver.weights:
+                        raise UnsupportedError(
+                            conn, "solver", solver, "weights=True needs a neural pre ensemble"
+                        )
+            rng_range = _as_range(pre_idx)
+            if conn.function is not None:
+                f = conn.function
+                if isinstance(f, np.ndarray):
+                    raise BuildError(
+                        f"{conn}: an array function needs a pre ensemble with neurons (it gives "
+                        "target values at eval points)"
+                    )
+                d["function"] = _vector_fn(conn, f, pre_idx, size_mid)
+            elif rng_range is not None:
+                d["pre_range"] = rng_range
+        transform = _transform(conn, rng)
+        # the selection of pre values (when not a contiguous range, and not done by a function
+        # or by the targets) and the scattering into post values go into the transform
+        if not decoded and conn.function is None and _as_range(pre_idx) is None:
+            sel = np.zeros((len(pre_idx), pre_size))
+            sel[np.arange(len(pre_idx)), pre_idx] = 1.0
+            transform = _as_matrix(transform, size_mid) @ sel
+        post_range = _as_range(post_idx)
+        if post_range is not None:
+            d["post_range"] = post_range
+        else:
+            scatter = np.zeros((post_size, len(post_idx)))
+            np.add.at(scatter, (post_idx, np.arange(len(post_idx))), 1.0)
+            transform = scatter @ _as_matrix(transform, len(post_idx))
+        info["transform"] = transform
+        if transform is not None:
+            d["transform"] = transform if np.isscalar(transform) else _f64(transform)
+        self.conn_index[conn] = len(self.desc["connections"])
+        self.conn_info[conn] = info
+        self.desc["connections"].append(d)
+
+    # ------------------------------------------------------------------ probes
+    def probe(self, probe):
+        # probe.obj is the probed object itself (probe.target may be a sliced view of it)
+        target, attr = probe.obj, probe.attr
+        if isinstance(target, nengo.Ensemble):
+            kind, size = ("ens", self.ens_index[target]), target.size_out
+            attrs = {"decoded_output": "decoded", "input": "input"}
+        elif isinstance(target, nengo.ensemble.Neurons):
+            if isinstance(target.ensemble.neuron_type, nengo.Direct):
+                raise BuildError(f"{probe}: Direct-mode ensembles have no neurons")
+            kind, size = ("neurons", self.ens_index[target.ensemble]), target.size_out
+            attrs = {"output": "spikes", "input": "current"}
+            if "voltage" in target.ensemble.neuron_type.state:
+                attrs["voltage"] = "voltage"
+        elif isinstance(target, nengo.Node):
+            kind, size = ("node", self.node_index[target]), target.size_out
+            attrs = {"output": "decoded"}
+        else:
+            raise UnsupportedError(probe, "target", target, "probe ensembles, neurons or nodes")
+        if attr not in attrs:
+            raise UnsupportedError(probe, "attr", attr, f"supported here: {sorted(attrs)}")
+        d = {
+            "target": kind,
+            "attr": attrs[attr],
+            "synapse": _synapse(probe.synapse, probe),
+            "sample_every": None if probe.sample_every is None else float(probe.sample_every),
+        }
+        if attrs[attr] == "decoded" and isinstance(target, nengo.Ensemble):
+            solver = probe.solver
+            if type(solver) is not nengo.solvers.LstsqL2 or solver.weights:
+                raise UnsupportedError(probe, "solver", solver, "decoded probes use LstsqL2")
+            d["reg"] = float(solver.reg)
+        idx = _indices(probe.slice, size)
+        r = _as_range(idx)
+        if r is not None:
+            if r != (0, size):
+                d["range"] = r
+            self.probe_slices[probe] = None
+        else:
+            self.probe_slices[probe] = idx
+        self.probe_index[probe] = len(self.desc["probes"])
+        self.desc["probes"].append(d)
+
+
+def _targets(conn, ep, size_mid):
+    """Nengo's `get_targets`: the function's values at the eval points."""
+    f = conn.function
+    if f is None:
+        return ep[:, conn.pre_slice]
+    if isinstance(f, np.ndarray):
+        return f
+    targets = np.zeros((len(ep), size_mid))
+    for i, x in enumerate(ep):
+        out = f(x[conn.pre_slice])
+        if out is None:
+            raise BuildError(
+                f"Building {conn}: Connection function returned None. Cannot solve for "
+                "decoders."
+            )
+        targets[i] = out
+    return targets
+
+
+def _solver(solver, conn):
+    t = type(solver)
+    if t in (nengo.solvers.LstsqL2, nengo.solvers.LstsqL2nz):
+        if type(solver.solver) is not Cholesky:
+            raise UnsupportedError(
+                conn, "solver.solver", solver.solver, "only the Cholesky subsolver"
+            )
+        return ("l2" if t is nengo.solvers.LstsqL2 else "l2nz", float(solver.reg))
+    if t is nengo.solvers.NoSolver and not solver.weights:
+        n = conn.pre_obj.n_neurons
+        values = np.asarray(solver.values, dtype=np.float64)
+        if values.shape != (n, conn.size_mid):
+            raise BuildError(
+                f"{conn}: NoSolver values of shape {values.shape}, expected "
+                f"({n}, {conn.size_mid}) (pre neurons, function size)"
+            )
+        return ("given", _f64(values))
+    raise UnsupportedError(
+        conn, "solver", solver, "supported: LstsqL2, LstsqL2nz (Cholesky), NoSolver(weights=False)"
+    )
+
+
+def _transform(conn, rng):
+    """The connection's transform as None (identity), a float, or a 2-D array."""
+    tr = conn.transform
+    if isinstance(tr, nengo.transforms.NoTransform):
+        return None
+    if type(tr) is not nengo.transforms.Dense:
+        raise UnsupportedError(conn, "transform", tr, "supported: scalars, arrays, Dense")
+    w = np.asarray(tr.sample(rng=rng), dtype=np.float64)
+    if w.ndim == 0:
+        return float(w)
+    if w.ndim == 1:
+        return np.diag(w)
+    return w
+
+
+def _as_matrix(transform, n):
+    if transform is None:
+        return np.eye(n)
+    if np.isscalar(transform):
+        return transform * np.eye(n)
+    return transform
+
+
+def _check_out(obj, y, size_out, t):
+    if size_out == 0:
+        return np.zeros(0)
+    if y is None:
+        raise SimulationError(f"{obj}: the output function returned None at t = {t:g} s")
+    y = np.asarray(y, dtype=np.float64).ravel()
+    if y.size != size_out:
+        raise SimulationError(
+            f"{obj}: the output function returned {y.size} values at t = {t:g} s, "
+            f"expected {size_out}"
+        )
+    return y
+
+
+def _node_fn(node, out, size_in, size_out):
+    if size_in > 0:
+
+        def call_tx(t, x):
+            return _check_out(node, out(t, x), size_out, t)
+
+        return call_tx
+
+    def call_t(t):
+        return _check_out(node, out(t), size_out, t)
+
+    return call_t
+
+
+def _vector_fn(conn, f, pre_idx, size_mid):
+    full = np.array_equal(pre_idx, np.arange(conn.pre_obj.size_out))
+
+    def call_x(x):
+        y = f(x if full else x[pre_idx])
+        if y is None:
+            raise SimulationError(f"{conn}: the function returned None")
+        y = np.asarray(y, dtype=np.float64).ravel()
+        if y.size != size_mid:
+            raise SimulationError(
+                f"{conn}: the function returned {y.size} values, expected {size_mid}"
+            )
+        return y
+
+    return call_x
+
+
+class _ProcessStep:
+    """A node's Process: Nengo's own step function, made again on every reset."""
+
+    def __init__(self, node, process, dt):
+        self.node, self.process, self.dt = node, process, dt
+        self.step = None
+
+    def make(self, sim_rng):
+        shape_in = (self.node.size_in,)
+        shape_out = (self.node.size_out,)
+        rng = self.process.get_rng(sim_rng)
+        state = self.process.make_state(shape_in, shape_out, self.dt)
+        self.step = self.process.make_step(shape_in, shape_out, self.dt, rng, state)
+
+    def call_t(self, t):
+        return _check_out(self.node, self.step(t), self.node.size_out, t)
+
+    def call_tx(self, t, x):
+        return _check_out(self.node, self.step(t, x), self.node.size_out, t)
+
+
+def translate(network, dt, sim_seed):
+    """The description of `network`, with Nengo's per-object seeds."""
+    seeds, seeded = {}, {}
+    seed_network(network, seeds, seeded)
+    tr = Translation(network, dt, seeds, seeded)
+    process_rng = np.random.RandomState(sim_seed)
+    for ens in network.all_ensembles:
+        tr.ensemble(ens)
+    for node in network.all_nodes:
+        tr.node(node, process_rng)
+    for conn in network.all_connections:
+        tr.connection(conn)
+    for probe in network.all_probes:
+        tr.probe(probe)
+    return tr
