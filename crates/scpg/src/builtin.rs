@@ -1,6 +1,9 @@
 //! The scenarios of docs/closed_loop.md §4, compiled into the binary so `scpg run NAME` works from
 //! any folder.
 
+use crate::scenario::{Scenario, ScenarioError};
+use std::path::Path;
+
 /// (name, TOML text) of every built-in scenario, in the order of docs/closed_loop.md §4.
 pub const SCENARIOS: &[(&str, &str)] = &[
     (
@@ -48,4 +51,33 @@ pub const DEFAULT: &str = "s5_barrier_adaptive";
 pub fn get(name: &str) -> Option<&'static str> {
     let name = name.strip_suffix(".toml").unwrap_or(name);
     SCENARIOS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+}
+
+/// Load a scenario as `scpg run ARG` does: the file `arg` when it exists, else the built-in
+/// scenario of that name (named `scenarios/<name>.toml` in errors and in the resolved
+/// scenario), with `key.path=value` overrides; returns the scenario and the file name it goes
+/// by. Neither a file nor a built-in name: [`ScenarioError::Io`] listing the built-in names.
+pub fn load(arg: &str, overrides: &[String]) -> Result<(Scenario, String), ScenarioError> {
+    let p = Path::new(arg);
+    if p.exists() {
+        return Ok((Scenario::load(p, overrides)?, arg.to_string()));
+    }
+    if let Some(text) = get(arg) {
+        let file = format!("scenarios/{}.toml", arg.trim_end_matches(".toml"));
+        return Ok((Scenario::from_toml_str(text, &file, overrides)?, file));
+    }
+    Err(ScenarioError::Io {
+        file: arg.to_string(),
+        source: std::io::Error::new(
+            std::io::ErrorKind::NotFound,
+            format!(
+                "no such file and no built-in scenario of that name (built-in: {})",
+                SCENARIOS
+                    .iter()
+                    .map(|(n, _)| *n)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+        ),
+    })
 }

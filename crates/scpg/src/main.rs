@@ -5,6 +5,7 @@
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use scpg::builtin::load;
 use scpg::{app, builtin, Scenario, StopReason};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -75,32 +76,6 @@ enum Command {
         #[arg(long)]
         verbose: bool,
     },
-}
-
-/// Load a scenario from a path, or from the built-in set by name.
-fn load(arg: &str, overrides: &[String]) -> Result<(Scenario, String), scpg::ScenarioError> {
-    let p = Path::new(arg);
-    if p.exists() {
-        return Ok((Scenario::load(p, overrides)?, arg.to_string()));
-    }
-    if let Some(text) = builtin::get(arg) {
-        let file = format!("scenarios/{}.toml", arg.trim_end_matches(".toml"));
-        return Ok((Scenario::from_toml_str(text, &file, overrides)?, file));
-    }
-    Err(scpg::ScenarioError::Io {
-        file: arg.to_string(),
-        source: std::io::Error::new(
-            std::io::ErrorKind::NotFound,
-            format!(
-                "no such file and no built-in scenario of that name (built-in: {})",
-                builtin::SCENARIOS
-                    .iter()
-                    .map(|(n, _)| *n)
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-        ),
-    })
 }
 
 /// Writes one line to standard output. A reader that went away (a closed pipe: `scpg list |
