@@ -1,9 +1,19 @@
 """scpg: spiking central pattern generators on a fast Rust NEF core, from Python.
 
-`scpg.Simulator` is a Nengo backend (a drop-in for `nengo.Simulator`); see python/README.md.
+`scpg.Simulator` is a Nengo backend (a drop-in for `nengo.Simulator`); `scpg.run_scenario` runs
+the app's scenarios. See python/README.md.
 """
 
 from ._scpg import __version__
+from .app import (
+    DEFAULT_SCENARIO,
+    RunError,
+    RunResult,
+    ScenarioError,
+    list_scenarios,
+    resolve_scenario,
+    run_scenario,
+)
 
 
 def __getattr__(name):
@@ -15,4 +25,15 @@ def __getattr__(name):
     raise AttributeError(f"module 'scpg' has no attribute {name!r}")
 
 
-__all__ = ["__version__", "Simulator", "UnsupportedError"]
+__all__ = [
+    "__version__",
+    "DEFAULT_SCENARIO",
+    "RunError",
+    "RunResult",
+    "ScenarioError",
+    "Simulator",
+    "UnsupportedError",
+    "list_scenarios",
+    "resolve_scenario",
+    "run_scenario",
+]
