@@ -480,3 +480,32 @@ fn targets_eval_points_and_given_decoders() {
         .expect("an error");
     assert!(e.to_string().contains("reg"), "{e}");
 }
+
+/// A node whose input and output sizes differ (Nengo's `Node(f, size_in=1, size_out=0)`, a
+/// sink) takes a connection of its input size, and its function sees the input every step.
+#[test]
+fn node_with_different_input_and_output_sizes() {
+    use std::sync::{Arc, Mutex};
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let s2 = seen.clone();
+    let mut net = Network::new();
+    let u = net.add_node(Node::time(1, |t| vec![t]));
+    let v = net.add_node(Node::time_input(1, 0, move |_t, x| {
+        s2.lock().unwrap().push(x[0]);
+        vec![]
+    }));
+    net.connect(u, v, Connection::new().synapse(Synapse::None));
+    let w = net.add_node(Node::time_input(2, 1, |_t, x| vec![x[0] + x[1]]));
+    net.connect(
+        u,
+        NodeId(w.0).slice(1..2),
+        Connection::new().synapse(Synapse::None),
+    );
+    let p = net.probe(Probe::decoded(w));
+    let mut sim = Simulator::with_options(&net, 0.001, 0, opts(1)).unwrap();
+    sim.run_steps(3).unwrap();
+    // (one more call at build: nef checks node functions once)
+    let got = seen.lock().unwrap().clone();
+    assert_eq!(&got[got.len() - 3..], &[0.001, 0.002, 0.003]);
+    assert_eq!(sim.data(p).column(0), vec![0.001, 0.002, 0.003]);
+}

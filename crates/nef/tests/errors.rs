@@ -41,8 +41,8 @@ fn invalid_ensembles_are_named() {
             "need 3 x 2",
         ),
         (
-            Ensemble::new(2, 1).gain_bias(vec![1.0, -1.0], vec![0.0, 0.0]),
-            "gain[1] = -1",
+            Ensemble::new(2, 1).gain_bias(vec![1.0, f64::INFINITY], vec![0.0, 0.0]),
+            "gain[1] = inf",
         ),
     ];
     for (e, needle) in cases {
@@ -76,12 +76,9 @@ fn invalid_neuron_parameters_are_named() {
         (lif(|l| l.amplitude = f64::INFINITY), "amplitude = inf"),
         (
             lif(|l| l.min_voltage = 1.0),
-            "min_voltage = 1 is invalid (allowed: finite, < 1)",
+            "min_voltage = 1 is invalid (allowed: < 1 (-inf: no lower bound))",
         ),
-        (
-            lif(|l| l.min_voltage = f64::NEG_INFINITY),
-            "min_voltage = -inf",
-        ),
+        (lif(|l| l.min_voltage = f64::NAN), "min_voltage = NaN"),
         (rate(|l| l.tau_rc = -0.02), "tau_rc = -0.02"),
         (rate(|l| l.amplitude = 0.0), "amplitude = 0"),
     ];
@@ -92,9 +89,28 @@ fn invalid_neuron_parameters_are_named() {
             "{msg:?} lacks {needle:?}"
         );
     }
-    // in range: negative min_voltage (Nengo allows it) builds
-    let ok = lif(|l| l.min_voltage = -0.5);
-    assert!(Simulator::with_options(&one(ok), 0.001, 0, opts(1)).is_ok());
+    // in range: negative min_voltage, and -inf for no lower bound (Nengo allows both), builds
+    for ok in [
+        lif(|l| l.min_voltage = -0.5),
+        lif(|l| l.min_voltage = f64::NEG_INFINITY),
+    ] {
+        assert!(Simulator::with_options(&one(ok), 0.001, 0, opts(1)).is_ok());
+    }
+    // any finite gain, as in Nengo (a negative gain flips the tuning; all gains <= 0 give an
+    // all-zero activity matrix, which the decoder solve reports)
+    let mut net = Network::new();
+    let e = net.add_ensemble(Ensemble::new(2, 1).gain_bias(vec![1.0, -1.0], vec![0.0, 0.0]));
+    net.probe(Probe::decoded(e));
+    assert!(Simulator::with_options(&net, 0.001, 0, opts(1)).is_ok());
+    let mut net = Network::new();
+    let e = net.add_ensemble(
+        Ensemble::new(2, 1)
+            .gain_bias(vec![0.0, 0.0], vec![0.0, 0.0])
+            .label("z"),
+    );
+    net.probe(Probe::decoded(e));
+    let msg = build_err(&net).to_string();
+    assert!(msg.contains("'activities' matrix is all zero"), "{msg}");
 }
 
 #[test]

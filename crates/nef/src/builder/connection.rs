@@ -26,7 +26,7 @@ pub(crate) fn build_connections(
     for (ci, (pre, post, c)) in net.connections.iter().enumerate() {
         let name = net.connection_name(ci);
         let pre_size = endpoint_size(net, &pre.target)?;
-        let post_size = endpoint_size(net, &post.target)?;
+        let post_size = post_endpoint_size(net, &post.target)?;
         let pre_slice = resolve_slice(&name, &pre.slice, pre_size)?;
         let post_slice = resolve_slice(&name, &post.slice, post_size)?;
         if let Solver::LstsqL2 { reg } | Solver::LstsqL2nz { reg } = c.solver {

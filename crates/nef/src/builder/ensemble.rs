@@ -129,7 +129,8 @@ pub(crate) fn build_ensemble(
                 obj,
                 &format!("encoders[{i}]"),
                 format!("{row:?}"),
-                "non-zero, finite rows",
+                "non-zero, finite rows: zero-length encoders cannot be normalised (set \
+                 normalize_encoders to false to keep them)",
             ));
         }
         row.iter_mut().for_each(|v| *v /= norm);
@@ -152,12 +153,11 @@ pub(crate) fn build_ensemble(
                     got: if g.len() != n { g.len() } else { b.len() },
                 });
             }
-            if let Some((i, v)) = g
-                .iter()
-                .enumerate()
-                .find(|(_, v)| !(v.is_finite() && **v > 0.0))
-            {
-                return Err(invalid(obj, &format!("gain[{i}]"), v, "finite, > 0"));
+            // any finite gain, as in Nengo (a gain <= 0 gives a neuron that never fires for
+            // any input, or fires for the opposite direction; an ensemble of such neurons has
+            // all-zero activities, which the decoder solve reports)
+            if let Some((i, v)) = g.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(invalid(obj, &format!("gain[{i}]"), v, "finite"));
             }
             if let Some((i, v)) = b.iter().enumerate().find(|(_, v)| !v.is_finite()) {
                 return Err(invalid(obj, &format!("bias[{i}]"), v, "finite"));

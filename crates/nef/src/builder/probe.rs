@@ -21,15 +21,9 @@ pub(crate) fn build_probes(
         let filter_a = filter_coef(&name, &p.synapse, dt)?;
         let period_steps = match p.sample_every {
             None => 1.0,
-            Some(s) if s.is_finite() && s >= dt => s / dt,
-            Some(s) => {
-                return Err(invalid(
-                    &name,
-                    "sample_every",
-                    s,
-                    &format!("finite, >= dt = {dt} s"),
-                ))
-            }
+            // (a period shorter than dt records every step, as in Nengo)
+            Some(s) if s.is_finite() && s > 0.0 => s / dt,
+            Some(s) => return Err(invalid(&name, "sample_every", s, "finite, > 0 s")),
         };
         let size = endpoint_size(net, &p.target.target)?;
         let (source, full) = match (p.target.target, p.attr) {

@@ -392,8 +392,8 @@ pub(crate) fn solve_ensemble(
             return Err(BuildError::SolverFailed {
                 object: j0.owner.clone(),
                 reason: format!(
-                    "the activities of {} are all zero at the eval points (no eval point lies in \
-                     any neuron's firing range)",
+                    "the 'activities' matrix is all zero for {}: no eval point lies in any \
+                     neuron's firing range",
                     ens.name
                 ),
             });

@@ -117,7 +117,23 @@ pub fn apply_transform(t: &Transform, x: &[f64], out: &mut [f64]) {
     }
 }
 
-/// Size of the vector an endpoint exposes, and its display name.
+/// Size of a connection's post end: a node's input size, else as [`endpoint_size`].
+pub(crate) fn post_endpoint_size(net: &Network, t: &Target) -> Result<usize, BuildError> {
+    match t {
+        Target::Node(n) => {
+            net.nodes
+                .get(n.0)
+                .map(|x| x.size_in())
+                .ok_or(BuildError::UnknownHandle {
+                    kind: "node",
+                    index: n.0,
+                })
+        }
+        _ => endpoint_size(net, t),
+    }
+}
+
+/// Size of an object's output (a node's output size, an ensemble's dimensions, its neurons).
 pub(crate) fn endpoint_size(net: &Network, t: &Target) -> Result<usize, BuildError> {
     match t {
         Target::Ensemble(e) => {

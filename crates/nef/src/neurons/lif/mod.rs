@@ -63,8 +63,12 @@ impl NeuronType for Lif {
         check_lif_parameters(self.tau_rc, self.tau_ref, self.amplitude)?;
         // at or above the threshold the clamp would hold every neuron spiking (and the AVX2
         // kernel relies on min_voltage < 1)
-        if !(self.min_voltage.is_finite() && self.min_voltage < 1.0) {
-            return Err(("min_voltage", self.min_voltage, "finite, < 1"));
+        if self.min_voltage.is_nan() || self.min_voltage >= 1.0 {
+            return Err((
+                "min_voltage",
+                self.min_voltage,
+                "< 1 (-inf: no lower bound)",
+            ));
         }
         Ok(())
     }
