@@ -99,7 +99,7 @@ fn invalid_neuron_parameters_are_named() {
     // any finite gain, as in Nengo (a negative gain flips the tuning; all gains <= 0 give an
     // all-zero activity matrix, which the decoder solve reports)
     let mut net = Network::new();
-    let e = net.add_ensemble(Ensemble::new(2, 1).gain_bias(vec![1.0, -1.0], vec![0.0, 0.0]));
+    let e = net.add_ensemble(Ensemble::new(2, 1).gain_bias(vec![1.0, -1.0], vec![1.5, 1.5]));
     net.probe(Probe::decoded(e));
     assert!(Simulator::with_options(&net, 0.001, 0, opts(1)).is_ok());
     let mut net = Network::new();
