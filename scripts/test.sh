@@ -1,10 +1,16 @@
 #!/usr/bin/env bash
-# The project's test command: sets up the Python venv with Nengo 4.1 for the parity tests
-# (idempotent, the Python package registry only), then runs the whole workspace's tests in release
-# mode.
+# The project's test command: sets up the Python venvs (idempotent, the Python package registry
+# only) - Nengo 4.1 for the nef parity tests, nengo-loihi for the chip parity tests, and the
+# `scpg` Python package with Nengo's test-suite tools - then runs the whole workspace's Rust
+# tests in release mode, the Python package's tests, and Nengo 4.1's own test suite on
+# scpg.Simulator (python/nengo-suite/pytest.ini lists the tests the backend does not support,
+# each with its reason). Arguments are passed to `cargo test`.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 SCPG_NENGO_PYTHON="$(bash scripts/nengo-venv.sh | tail -n 1)"
 export SCPG_NENGO_PYTHON
 export SCPG_LOIHI_PYTHON="$(bash scripts/loihi-venv.sh | tail -n 1)"
 cargo test --release --workspace "$@"
+py="$(bash scripts/python-venv.sh | tail -n 1)"
+"${py}" -m pytest -q python/tests
+"${py}" -m pytest -q -c python/nengo-suite/pytest.ini --pyargs nengo

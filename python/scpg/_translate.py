@@ -13,13 +13,15 @@ Anything that cannot be simulated faithfully raises `UnsupportedError`, naming t
 parameter and its value.
 """
 
+import warnings
+
 import numpy as np
 
 import nengo
 from nengo.builder.ensemble import gen_eval_points
 from nengo.builder.network import seed_network
 from nengo.dists import Distribution, get_samples
-from nengo.exceptions import BuildError, SimulationError
+from nengo.exceptions import BuildError, NengoWarning, SimulationError
 from nengo.utils.least_squares_solvers import Cholesky
 
 
@@ -125,6 +127,7 @@ class Translation:
         self.ens_info = {}  # ens -> dict(max_rates, intercepts, eval_points)
         self.conn_info = {}  # conn -> dict(eval_points, transform, kind)
         self.probe_slices = {}  # probe -> index array applied in Python, or None
+        self.const_probes = {}  # probe of a connection's weights -> the connection
         self.processes = []  # (node, step-function holder) rebuilt on reset
         self.desc = {"ensembles": [], "nodes": [], "connections": [], "probes": []}
 
@@ -157,6 +160,17 @@ class Translation:
                 gain = get_samples(ens.gain, ens.n_neurons, rng=rng)
                 bias = get_samples(ens.bias, ens.n_neurons, rng=rng)
                 d["gain"], d["bias"] = _f64(gain), _f64(bias)
+                if (
+                    ens.max_rates is not nengo.Ensemble.max_rates.default
+                    or ens.intercepts is not nengo.Ensemble.intercepts.default
+                ):
+                    warnings.warn(
+                        NengoWarning(
+                            f"Specifying the gains and biases for {ens} imposes a set of "
+                            "maximum firing rates and intercepts. Further specifying either "
+                            "max_rates or intercepts has no effect."
+                        )
+                    )
                 info["max_rates"], info["intercepts"] = ens.neuron_type.max_rates_intercepts(
                     _f64(gain), _f64(bias)
                 )
@@ -203,7 +217,7 @@ class Translation:
         if out is None:
             d["kind"] = "passthrough"
         elif isinstance(out, nengo.Process):
-            holder = _ProcessStep(node, out, self.dt)
+            holder = _ProcessStep(node, out, self.dt, node in self.read_nodes)
             holder.make(process_rng)
             self.processes.append(holder)
             d["kind"] = "time_input" if size_in > 0 else "time"
@@ -211,14 +225,21 @@ class Translation:
         elif callable(out):
             d["kind"] = "time_input" if size_in > 0 else "time"
             d["fn"] = _node_fn(node, out, size_in, size_out)
-        else:
+        elif isinstance(out, (np.ndarray, list, tuple, float, int, np.number)):
             d["kind"] = "constant"
             d["value"] = _f64(np.ravel(out))
+        else:
+            raise BuildError(f"{node}: Invalid node output type {type(out).__name__!r}")
         self.node_index[node] = len(self.desc["nodes"])
         self.desc["nodes"].append(d)
 
     # ------------------------------------------------------------------ connections
     def _end(self, obj, conn):
+        base = obj.ensemble if isinstance(obj, nengo.ensemble.Neurons) else obj
+        if isinstance(base, (nengo.Ensemble, nengo.Node)) and not (
+            base in self.ens_index or base in self.node_index
+        ):
+            raise BuildError(f"{conn}: {obj} is not part of the network being built")
         if isinstance(obj, nengo.Ensemble):
             return ("ens", self.ens_index[obj]), obj.size_in
         if isinstance(obj, nengo.ensemble.Neurons):
@@ -229,7 +250,9 @@ class Translation:
             return ("node", self.node_index[obj]), None
         raise UnsupportedError(conn, "pre/post", obj, "learning-rule ends are not supported")
 
-    def connection(self, conn):
+    def connection(self, conn, to_node=None):
+        """Translates `conn`; with `to_node` (a node index), a hidden copy of it into that node
+        instead of its post (for probes of the connection's output)."""
         if conn.learning_rule_type is not None:
             raise UnsupportedError(conn, "learning_rule_type", conn.learning_rule_type)
         rng = np.random.RandomState(self.seeds[conn])
@@ -240,6 +263,10 @@ class Translation:
         post_size = post_obj.size_in
         pre_idx = _indices(conn.pre_slice, pre_size)
         post_idx = _indices(conn.post_slice, post_size)
+        if to_node is not None:
+            post = ("node", to_node)
+            post_size = conn.size_out
+            post_idx = np.arange(post_size)
         size_mid = conn.size_mid
         decoded = (
             isinstance(pre_obj, nengo.Ensemble)
@@ -269,17 +296,15 @@ class Translation:
             info["eval_points"] = ep
             d["targets"] = _f64(_targets(conn, ep, size_mid))
             d["solver"] = _solver(solver, conn)
+            if type(solver) is nengo.solvers.NoSolver:
+                d["weights"] = bool(solver.weights)
+                # Nengo's NoSolver build uses no eval points
+                info["eval_points"] = None
             if solver.weights and not isinstance(post_obj, nengo.Ensemble):
                 raise BuildError(f"{conn}: weight solvers only work for ensemble to ensemble")
         else:
-            if type(solver) is not nengo.solvers.LstsqL2 or solver.weights:
-                if not isinstance(pre_obj, nengo.Ensemble) or solver.weights:
-                    # Nengo ignores the solver of connections it does not decode (from nodes,
-                    # neurons and Direct ensembles), except weight solvers
-                    if solver.weights:
-                        raise UnsupportedError(
-                            conn, "solver", solver, "weights=True needs a neural pre ensemble"
-                        )
+            # Nengo does not solve for connections from nodes, neurons or Direct ensembles:
+            # their solver is not used
             rng_range = _as_range(pre_idx)
             if conn.function is not None:
                 f = conn.function
@@ -291,7 +316,7 @@ class Translation:
                 d["function"] = _vector_fn(conn, f, pre_idx, size_mid)
             elif rng_range is not None:
                 d["pre_range"] = rng_range
-        transform = _transform(conn, rng)
+        transform, info["sample"] = _transform(conn, rng, decoded)
         # the selection of pre values (when not a contiguous range, and not done by a function
         # or by the targets) and the scattering into post values go into the transform
         if not decoded and conn.function is None and _as_range(pre_idx) is None:
@@ -308,14 +333,40 @@ class Translation:
         info["transform"] = transform
         if transform is not None:
             d["transform"] = transform if np.isscalar(transform) else _f64(transform)
-        self.conn_index[conn] = len(self.desc["connections"])
-        self.conn_info[conn] = info
+        if to_node is None:
+            self.conn_index[conn] = len(self.desc["connections"])
+            self.conn_info[conn] = info
         self.desc["connections"].append(d)
+
+    def _hidden_output(self, conn, probe):
+        """A passthrough node that receives a copy of `conn` (same decoders, transform and
+        synapse), so its output is the connection's output (Nengo's `conn` 'output' signal,
+        before the post's slice and gains)."""
+        if conn.solver.weights:
+            raise UnsupportedError(
+                probe, "target", conn, "the output of a weights=True connection is not probeable"
+            )
+        idx = len(self.desc["nodes"])
+        self.desc["nodes"].append(
+            {
+                "label": f"output of {conn}",
+                "kind": "passthrough",
+                "size_in": conn.size_out,
+                "size_out": conn.size_out,
+            }
+        )
+        self.connection(conn, to_node=idx)
+        return idx
 
     # ------------------------------------------------------------------ probes
     def probe(self, probe):
         # probe.obj is the probed object itself (probe.target may be a sliced view of it)
         target, attr = probe.obj, probe.attr
+        base = target.ensemble if isinstance(target, nengo.ensemble.Neurons) else target
+        if isinstance(base, (nengo.Ensemble, nengo.Node)) and not (
+            base in self.ens_index or base in self.node_index
+        ):
+            raise BuildError(f"{probe}: {target} is not part of the network being built")
         if isinstance(target, nengo.Ensemble):
             kind, size = ("ens", self.ens_index[target]), target.size_out
             attrs = {"decoded_output": "decoded", "input": "input"}
@@ -329,8 +380,59 @@ class Translation:
         elif isinstance(target, nengo.Node):
             kind, size = ("node", self.node_index[target]), target.size_out
             attrs = {"output": "decoded"}
+        elif isinstance(target, nengo.Connection):
+            if target not in self.conn_index:
+                raise BuildError(f"{probe}: {target} is not part of the network being built")
+            if attr == "weights":
+                info = self.conn_info[target]
+                if not info["decoded"] and info["sample"] is None:
+                    raise BuildError(
+                        f"{probe}: the weights of {target} cannot be probed: it has no transform"
+                    )
+                # without learning the weights are constant: every sample is the built weights
+                self.const_probes[probe] = target
+                return
+            if attr == "output":
+                kind, size = ("node", self._hidden_output(target, probe)), target.size_out
+                attrs = {"output": "decoded"}
+            elif attr == "input":
+                # Nengo's connection input is the pre object's whole output (neuron outputs for
+                # a decoded connection)
+                pre = target.pre_obj
+                if isinstance(pre, nengo.Ensemble) and not isinstance(
+                    pre.neuron_type, nengo.Direct
+                ):
+                    kind, size, attrs = (
+                        ("neurons", self.ens_index[pre]),
+                        pre.n_neurons,
+                        {"input": "spikes"},
+                    )
+                elif isinstance(pre, nengo.ensemble.Neurons):
+                    kind, size, attrs = (
+                        ("neurons", self.ens_index[pre.ensemble]),
+                        pre.size_out,
+                        {"input": "spikes"},
+                    )
+                elif isinstance(pre, nengo.Ensemble):
+                    kind, size, attrs = (
+                        ("ens", self.ens_index[pre]),
+                        pre.size_out,
+                        {"input": "decoded"},
+                    )
+                else:
+                    kind, size, attrs = (
+                        ("node", self.node_index[pre]),
+                        pre.size_out,
+                        {"input": "decoded"},
+                    )
+            else:
+                raise UnsupportedError(
+                    probe, "attr", attr, "connections: 'output', 'input', 'weights'"
+                )
         else:
-            raise UnsupportedError(probe, "target", target, "probe ensembles, neurons or nodes")
+            raise UnsupportedError(
+                probe, "target", target, "probe ensembles, neurons, nodes or connections"
+            )
         if attr not in attrs:
             raise UnsupportedError(probe, "attr", attr, f"supported here: {sorted(attrs)}")
         d = {
@@ -364,13 +466,15 @@ def _targets(conn, ep, size_mid):
     if isinstance(f, np.ndarray):
         return f
     targets = np.zeros((len(ep), size_mid))
-    for i, x in enumerate(ep):
-        out = f(x[conn.pre_slice])
+    for i, x in enumerate(ep[:, conn.pre_slice]):
+        out = f(x)
         if out is None:
             raise BuildError(
                 f"Building {conn}: Connection function returned None. Cannot solve for "
                 "decoders."
             )
+        if isinstance(out, (tuple, list)):
+            out = np.hstack(out)
         targets[i] = out
     return targets
 
@@ -383,8 +487,10 @@ def _solver(solver, conn):
                 conn, "solver.solver", solver.solver, "only the Cholesky subsolver"
             )
         return ("l2" if t is nengo.solvers.LstsqL2 else "l2nz", float(solver.reg))
-    if t is nengo.solvers.NoSolver and not solver.weights:
+    if t is nengo.solvers.NoSolver:
         n = conn.pre_obj.n_neurons
+        if solver.values is None:
+            return ("given", np.zeros((n, conn.size_mid)))
         values = np.asarray(solver.values, dtype=np.float64)
         if values.shape != (n, conn.size_mid):
             raise BuildError(
@@ -393,23 +499,69 @@ def _solver(solver, conn):
             )
         return ("given", _f64(values))
     raise UnsupportedError(
-        conn, "solver", solver, "supported: LstsqL2, LstsqL2nz (Cholesky), NoSolver(weights=False)"
+        conn, "solver", solver, "supported: LstsqL2, LstsqL2nz (Cholesky), NoSolver"
     )
 
 
-def _transform(conn, rng):
-    """The connection's transform as None (identity), a float, or a 2-D array."""
+def _conv_matrix(conv, kernel):
+    """The dense (size_out x size_in) matrix of a Convolution / ConvolutionTranspose with the
+    given kernel: Nengo's own convolution operator applied to each unit input vector (the map is
+    linear, so its columns are its responses to the unit vectors)."""
+    from nengo.builder.signal import Signal
+    from nengo.builder.transforms import ConvInc, ConvTransposeInc
+
+    w_sig = Signal(kernel, readonly=True)
+    x_sig = Signal(shape=(conv.size_in,))
+    y_sig = Signal(shape=(conv.size_out,))
+    op = (ConvTransposeInc if isinstance(conv, nengo.transforms.ConvolutionTranspose) else ConvInc)(
+        w_sig, x_sig, y_sig, conv
+    )
+    x = np.zeros(conv.size_in)
+    y = np.zeros(conv.size_out)
+    step = op.make_step({w_sig: kernel, x_sig: x, y_sig: y}, 0.001, None)
+    m = np.zeros((conv.size_out, conv.size_in))
+    for i in range(conv.size_in):
+        x[:] = 0.0
+        x[i] = 1.0
+        y[:] = 0.0
+        step()
+        m[:, i] = y
+    return m
+
+
+def _transform(conn, rng, decoded):
+    """The connection's transform for nef - None (identity), a float, or a 2-D array - and
+    Nengo's sampled weights (what `sim.data[conn].weights` shows). Sparse and
+    convolution transforms are linear maps too: they become their dense matrices (exact, at the
+    cost of memory), and, as in Nengo, they are not allowed on decoded connections."""
     tr = conn.transform
     if isinstance(tr, nengo.transforms.NoTransform):
-        return None
+        return None, None
+    if isinstance(tr, (nengo.transforms.Sparse, nengo.transforms.Convolution, nengo.transforms.ConvolutionTranspose)):
+        kind = "sparse" if isinstance(tr, nengo.transforms.Sparse) else "convolution"
+        if decoded:
+            raise BuildError(
+                f"{conn}: applying a {kind} transform to a decoded connection is not supported"
+            )
+        w = tr.sample(rng=rng)
+        if kind == "sparse":
+            # (Nengo's own allocation: a scipy matrix, or dense with its warning without scipy)
+            a = w.allocate() if hasattr(w, "allocate") else w
+            dense = a.toarray() if hasattr(a, "toarray") else np.asarray(a)
+            return np.asarray(dense, dtype=np.float64), w
+        if tr.dimensions > 2:
+            raise UnsupportedError(conn, "transform", tr, "convolutions of 1 or 2 dimensions")
+        return _conv_matrix(tr, np.asarray(w, dtype=np.float64)), w
     if type(tr) is not nengo.transforms.Dense:
-        raise UnsupportedError(conn, "transform", tr, "supported: scalars, arrays, Dense")
+        raise UnsupportedError(
+            conn, "transform", tr, "supported: scalars, arrays, Dense, Sparse, Convolution"
+        )
     w = np.asarray(tr.sample(rng=rng), dtype=np.float64)
     if w.ndim == 0:
-        return float(w)
+        return float(w), w
     if w.ndim == 1:
-        return np.diag(w)
-    return w
+        return np.diag(w), w
+    return w, w
 
 
 def _as_matrix(transform, n):
@@ -425,7 +577,12 @@ def _check_out(obj, y, size_out, t):
         return np.zeros(0)
     if y is None:
         raise SimulationError(f"{obj}: the output function returned None at t = {t:g} s")
-    y = np.asarray(y, dtype=np.float64).ravel()
+    try:
+        y = np.asarray(y, dtype=np.float64).ravel()
+    except (TypeError, ValueError) as e:
+        raise SimulationError(
+            f"{obj}: the output function returned {y!r} at t = {t:g} s, not numbers ({e})"
+        ) from None
     if y.size != size_out:
         raise SimulationError(
             f"{obj}: the output function returned {y.size} values at t = {t:g} s, "
@@ -455,7 +612,12 @@ def _vector_fn(conn, f, pre_idx, size_mid):
         y = f(x if full else x[pre_idx])
         if y is None:
             raise SimulationError(f"{conn}: the function returned None")
-        y = np.asarray(y, dtype=np.float64).ravel()
+        if isinstance(y, (tuple, list)):
+            y = np.hstack(y)
+        try:
+            y = np.asarray(y, dtype=np.float64).ravel()
+        except (TypeError, ValueError) as e:
+            raise SimulationError(f"{conn}: the function returned {y!r}, not numbers ({e})") from None
         if y.size != size_mid:
             raise SimulationError(
                 f"{conn}: the function returned {y.size} values, expected {size_mid}"
@@ -466,10 +628,12 @@ def _vector_fn(conn, f, pre_idx, size_mid):
 
 
 class _ProcessStep:
-    """A node's Process: Nengo's own step function, made again on every reset."""
+    """A node's Process: Nengo's own step function, made again on every reset. A step that
+    returns None gives zeros when nothing reads the node (Nengo writes NaN into an output that
+    nothing reads); when something does, it is an error."""
 
-    def __init__(self, node, process, dt):
-        self.node, self.process, self.dt = node, process, dt
+    def __init__(self, node, process, dt, read):
+        self.node, self.process, self.dt, self.read = node, process, dt, read
         self.step = None
 
     def make(self, sim_rng):
@@ -479,11 +643,16 @@ class _ProcessStep:
         state = self.process.make_state(shape_in, shape_out, self.dt)
         self.step = self.process.make_step(shape_in, shape_out, self.dt, rng, state)
 
+    def _out(self, y, t):
+        if y is None and not self.read:
+            return np.zeros(self.node.size_out)
+        return _check_out(self.node, y, self.node.size_out, t)
+
     def call_t(self, t):
-        return _check_out(self.node, self.step(t), self.node.size_out, t)
+        return self._out(self.step(t), t)
 
     def call_tx(self, t, x):
-        return _check_out(self.node, self.step(t, x), self.node.size_out, t)
+        return self._out(self.step(t, x), t)
 
 
 def translate(network, dt, sim_seed):
@@ -491,6 +660,9 @@ def translate(network, dt, sim_seed):
     seeds, seeded = {}, {}
     seed_network(network, seeds, seeded)
     tr = Translation(network, dt, seeds, seeded)
+    tr.read_nodes = {c.pre_obj for c in network.all_connections} | {
+        p.obj for p in network.all_probes
+    }
     process_rng = np.random.RandomState(sim_seed)
     for ens in network.all_ensembles:
         tr.ensemble(ens)

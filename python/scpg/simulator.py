@@ -53,6 +53,12 @@ class _Data(Mapping):
         sim = self._sim
         if isinstance(key, nengo.Probe) and key in sim._tr.probe_index:
             return self._probe_array(key)
+        if isinstance(key, nengo.Probe) and key in sim._tr.const_probes:
+            weights = np.asarray(self[sim._tr.const_probes[key]].weights)
+            n = len(sim.trange(sample_every=key.sample_every))
+            data = np.broadcast_to(weights, (n,) + weights.shape).copy()
+            data.setflags(write=False)
+            return data
         if key in self._params:
             return self._params[key]
         if isinstance(key, nengo.Ensemble) and key in sim._tr.ens_index:
@@ -69,7 +75,9 @@ class _Data(Mapping):
 
     def _keys(self):
         tr = self._sim._tr
-        return list(tr.probe_index) + list(tr.ens_index) + list(tr.conn_index)
+        return (
+            list(tr.probe_index) + list(tr.const_probes) + list(tr.ens_index) + list(tr.conn_index)
+        )
 
     def __iter__(self):
         return iter(self._keys())
@@ -340,20 +348,19 @@ class Simulator:
     def _built_connection(self, conn):
         info = self._tr.conn_info[conn]
         p = self._sim.connection_params(self._tr.conn_index[conn])
-        transform = info["transform"]
+        sample = info["sample"]
         if info["decoded"]:
             decoders = p["decoders"].T  # (size_mid, n_pre), Nengo's layout
             if conn.solver.weights:
-                # Nengo's weights=True: the full (n_post, n_pre) matrix, transform included
+                # the full (n_post, n_pre) matrix, transform and post encoders included
                 weights = p["weights"].T
-            else:
+            elif sample is None:
                 weights = decoders
-            solver_info = {"rmses": p["rmses"]}
+            else:
+                weights = _multiply(sample, decoders)
+            solver_info = {"rmses": p["rmses"]} if len(p["rmses"]) else {}
         else:
-            size_out = conn.post_obj.size_in
-            weights = (
-                np.eye(size_out) if transform is None else np.asarray(transform, dtype=float)
-            )
+            weights = sample
             solver_info = {}
         return BuiltConnection(
             eval_points=info["eval_points"],
@@ -361,6 +368,15 @@ class Simulator:
             weights=weights,
             transform=conn.transform,
         )
+
+
+def _multiply(x, y):
+    """Nengo's transform product: vectors act as diagonal matrices."""
+    if x.ndim <= 2 and y.ndim < 2:
+        return x * y
+    if x.ndim < 2 and y.ndim == 2:
+        return x.reshape(-1, 1) * y
+    return np.dot(x, y)
 
 
 __all__ = ["Simulator", "UnsupportedError"]

@@ -9,6 +9,7 @@ use numpy::{PyArray1, PyArrayMethods, PyReadonlyArrayDyn, PyUntypedArrayMethods}
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -149,7 +150,11 @@ fn neuron_model(d: &Bound<'_, PyDict>) -> PyResult<NeuronModel> {
 /// A callable `f(t) -> array` / `f(t, x) -> array` / `f(x) -> array` as a Rust closure; a
 /// Python exception is kept in `errors` and the closure returns a vector of the wrong length,
 /// so that the step stops at once with an error (and the Python exception is raised).
-fn call_vec(f: &Py<PyAny>, errors: &ErrorSlot, size: usize, args: CallArgs<'_>) -> Vec<f64> {
+fn call_vec(f: &Py<PyAny>, cb: &Callbacks, size: usize, args: CallArgs<'_>) -> Vec<f64> {
+    if cb.building.load(Ordering::Relaxed) {
+        return vec![0.0; size];
+    }
+    let errors = &cb.errors;
     Python::attach(|py| {
         let r = match args {
             CallArgs::T(t) => f.call1(py, (t,)),
@@ -170,13 +175,23 @@ fn call_vec(f: &Py<PyAny>, errors: &ErrorSlot, size: usize, args: CallArgs<'_>) 
     })
 }
 
+/// What every Python callback shares: where its exception goes, and whether `nef` is still
+/// building (while it builds, `nef` checks node and connection functions once at t = 0 / zero
+/// input; those checks are answered with zeros instead of calling Python: Nengo's builder calls
+/// no user function, and a function may count its calls or not accept zeros).
+#[derive(Clone)]
+struct Callbacks {
+    errors: ErrorSlot,
+    building: Arc<AtomicBool>,
+}
+
 enum CallArgs<'a> {
     T(f64),
     TX(f64, &'a [f64]),
     X(&'a [f64]),
 }
 
-fn node(d: &Bound<'_, PyDict>, errors: &ErrorSlot) -> PyResult<Node> {
+fn node(d: &Bound<'_, PyDict>, cb: &Callbacks) -> PyResult<Node> {
     let kind: String = get(d, "kind")?.extract()?;
     let size_in: usize = get(d, "size_in")?.extract()?;
     let size_out: usize = get(d, "size_out")?.extract()?;
@@ -186,16 +201,16 @@ fn node(d: &Bound<'_, PyDict>, errors: &ErrorSlot) -> PyResult<Node> {
         "passthrough" => Node::passthrough(size_in),
         "time" => {
             let f: Py<PyAny> = get(d, "fn")?.unbind();
-            let e = errors.clone();
+            let cb = cb.clone();
             Node::time(size_out, move |t| {
-                call_vec(&f, &e, size_out, CallArgs::T(t))
+                call_vec(&f, &cb, size_out, CallArgs::T(t))
             })
         }
         "time_input" => {
             let f: Py<PyAny> = get(d, "fn")?.unbind();
-            let e = errors.clone();
+            let cb = cb.clone();
             Node::time_input(size_in, size_out, move |t, x| {
-                call_vec(&f, &e, size_out, CallArgs::TX(t, x))
+                call_vec(&f, &cb, size_out, CallArgs::TX(t, x))
             })
         }
         k => {
@@ -243,7 +258,7 @@ fn ensemble(d: &Bound<'_, PyDict>) -> PyResult<Ensemble> {
     Ok(e)
 }
 
-fn connection(d: &Bound<'_, PyDict>, errors: &ErrorSlot) -> PyResult<Connection> {
+fn connection(d: &Bound<'_, PyDict>, cb: &Callbacks) -> PyResult<Connection> {
     let mut c = Connection::new();
     c.label = get(d, "label")?.extract()?;
     c.synapse = synapse(get_opt(d, "synapse")?)?;
@@ -252,8 +267,8 @@ fn connection(d: &Bound<'_, PyDict>, errors: &ErrorSlot) -> PyResult<Connection>
     if let Some(f) = get_opt(d, "function")? {
         let size: usize = get(d, "size_mid")?.extract()?;
         let f: Py<PyAny> = f.unbind();
-        let e = errors.clone();
-        c = c.function(size, move |x| call_vec(&f, &e, size, CallArgs::X(x)));
+        let cb = cb.clone();
+        c = c.function(size, move |x| call_vec(&f, &cb, size, CallArgs::X(x)));
     }
     if let Some(t) = get_opt(d, "targets")? {
         let size: usize = get(d, "size_mid")?.extract()?;
@@ -310,19 +325,19 @@ fn probe(d: &Bound<'_, PyDict>) -> PyResult<Probe> {
 }
 
 /// The whole description → a `nef::Network`.
-fn network(desc: &Bound<'_, PyDict>, errors: &ErrorSlot) -> PyResult<Network> {
+fn network(desc: &Bound<'_, PyDict>, cb: &Callbacks) -> PyResult<Network> {
     let mut net = Network::new();
     for e in get(desc, "ensembles")?.cast::<PyList>()?.iter() {
         net.add_ensemble(ensemble(e.cast::<PyDict>()?)?);
     }
     for n in get(desc, "nodes")?.cast::<PyList>()?.iter() {
-        net.add_node(node(n.cast::<PyDict>()?, errors)?);
+        net.add_node(node(n.cast::<PyDict>()?, cb)?);
     }
     for c in get(desc, "connections")?.cast::<PyList>()?.iter() {
         let c = c.cast::<PyDict>()?;
         let pre = endpoint(c, "pre", "pre_range")?;
         let post = endpoint(c, "post", "post_range")?;
-        net.connect(pre, post, connection(c, errors)?);
+        net.connect(pre, post, connection(c, cb)?);
     }
     for p in get(desc, "probes")?.cast::<PyList>()?.iter() {
         net.probe(probe(p.cast::<PyDict>()?)?);
@@ -415,7 +430,11 @@ impl NefSimulator {
         backend: &str,
     ) -> PyResult<Self> {
         let errors: ErrorSlot = Arc::new(Mutex::new(None));
-        let net = network(desc, &errors)?;
+        let cb = Callbacks {
+            errors: errors.clone(),
+            building: Arc::new(AtomicBool::new(true)),
+        };
+        let net = network(desc, &cb)?;
         let n_probes = net.probes.len();
         let opts = SimOptions {
             threads,
@@ -468,6 +487,7 @@ impl NefSimulator {
                 "backend {b:?} is not one of \"cpu\", \"loihi\", \"spinnaker\""
             )),
         });
+        cb.building.store(false, Ordering::Relaxed);
         let engine = match built {
             Ok(s) => s,
             Err(e) => {
@@ -497,8 +517,13 @@ impl NefSimulator {
             let engine = &mut self.engine;
             let r = py.detach(|| engine.backend().run_steps(k));
             // a step that failed is not counted (Nengo's n_steps counts completed steps)
-            self.n_steps =
+            let started =
                 (self.engine.backend_ref().time() / self.engine.model().dt).round() as u64;
+            self.n_steps = if r.is_ok() {
+                started
+            } else {
+                started.saturating_sub(1)
+            };
             r.map_err(|e| self.step_error(e))?;
             left -= k;
             // Ctrl-C (KeyboardInterrupt) or another signal handler's exception
