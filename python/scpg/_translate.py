@@ -223,8 +223,9 @@ class Translation:
             d["kind"] = "time_input" if size_in > 0 else "time"
             d["fn"] = holder.call_tx if size_in > 0 else holder.call_t
         elif callable(out):
+            # called by Rust with (t) or (t, x); Rust converts and checks what it returns
             d["kind"] = "time_input" if size_in > 0 else "time"
-            d["fn"] = _node_fn(node, out, size_in, size_out)
+            d["fn"] = out
         elif isinstance(out, (np.ndarray, list, tuple, float, int, np.number)):
             d["kind"] = "constant"
             d["value"] = _f64(np.ravel(out))
@@ -313,7 +314,9 @@ class Translation:
                         f"{conn}: an array function needs a pre ensemble with neurons (it gives "
                         "target values at eval points)"
                     )
-                d["function"] = _vector_fn(conn, f, pre_idx, size_mid)
+                full = np.array_equal(pre_idx, np.arange(pre_size))
+                # called by Rust with x (a float64 array); Rust converts what it returns
+                d["function"] = f if full else (lambda x, f=f, idx=pre_idx: f(x[idx]))
             elif rng_range is not None:
                 d["pre_range"] = rng_range
         transform, info["sample"] = _transform(conn, rng, decoded)
@@ -473,9 +476,12 @@ def _targets(conn, ep, size_mid):
                 f"Building {conn}: Connection function returned None. Cannot solve for "
                 "decoders."
             )
-        if isinstance(out, (tuple, list)):
-            out = np.hstack(out)
-        targets[i] = out
+        try:
+            targets[i] = out
+        except ValueError:
+            if not isinstance(out, (tuple, list)):
+                raise
+            targets[i] = np.hstack(out)
     return targets
 
 
@@ -591,40 +597,15 @@ def _check_out(obj, y, size_out, t):
     return y
 
 
-def _node_fn(node, out, size_in, size_out):
-    if size_in > 0:
-
-        def call_tx(t, x):
-            return _check_out(node, out(t, x), size_out, t)
-
-        return call_tx
-
-    def call_t(t):
-        return _check_out(node, out(t), size_out, t)
-
-    return call_t
-
-
-def _vector_fn(conn, f, pre_idx, size_mid):
-    full = np.array_equal(pre_idx, np.arange(conn.pre_obj.size_out))
-
-    def call_x(x):
-        y = f(x if full else x[pre_idx])
-        if y is None:
-            raise SimulationError(f"{conn}: the function returned None")
-        if isinstance(y, (tuple, list)):
-            y = np.hstack(y)
+def _coerce(y):
+    """A function's return value as a flat float64 array, as Nengo reads it (lists of arrays are
+    stacked); Rust calls this only for values it cannot read directly."""
+    if isinstance(y, (tuple, list)):
         try:
-            y = np.asarray(y, dtype=np.float64).ravel()
-        except (TypeError, ValueError) as e:
-            raise SimulationError(f"{conn}: the function returned {y!r}, not numbers ({e})") from None
-        if y.size != size_mid:
-            raise SimulationError(
-                f"{conn}: the function returned {y.size} values, expected {size_mid}"
-            )
-        return y
-
-    return call_x
+            return np.asarray(y, dtype=np.float64).ravel()
+        except ValueError:
+            return np.hstack(y).astype(np.float64).ravel()
+    return np.asarray(y, dtype=np.float64).ravel()
 
 
 class _ProcessStep:

@@ -150,22 +150,26 @@ fn neuron_model(d: &Bound<'_, PyDict>) -> PyResult<NeuronModel> {
 /// A callable `f(t) -> array` / `f(t, x) -> array` / `f(x) -> array` as a Rust closure; a
 /// Python exception is kept in `errors` and the closure returns a vector of the wrong length,
 /// so that the step stops at once with an error (and the Python exception is raised).
-fn call_vec(f: &Py<PyAny>, cb: &Callbacks, size: usize, args: CallArgs<'_>) -> Vec<f64> {
+fn call_vec(
+    f: &Py<PyAny>,
+    cb: &Callbacks,
+    label: &str,
+    size: usize,
+    args: CallArgs<'_>,
+) -> Vec<f64> {
     if cb.building.load(Ordering::Relaxed) {
         return vec![0.0; size];
     }
-    let errors = &cb.errors;
     Python::attach(|py| {
         let r = match args {
             CallArgs::T(t) => f.call1(py, (t,)),
             CallArgs::TX(t, x) => f.call1(py, (t, PyArray1::from_slice(py, x))),
             CallArgs::X(x) => f.call1(py, (PyArray1::from_slice(py, x),)),
         };
-        let v = r.and_then(|y| f64s(y.bind(py)));
-        match v {
+        match r.and_then(|y| output_values(py, y.bind(py), size, label)) {
             Ok(v) => v,
             Err(e) => {
-                let mut slot = errors.lock().unwrap_or_else(|p| p.into_inner());
+                let mut slot = cb.errors.lock().unwrap_or_else(|p| p.into_inner());
                 if slot.is_none() {
                     *slot = Some(e);
                 }
@@ -173,6 +177,51 @@ fn call_vec(f: &Py<PyAny>, cb: &Callbacks, size: usize, args: CallArgs<'_>) -> V
             }
         }
     })
+}
+
+/// What a node or connection function returned, as `size` numbers: a float64 array, a number,
+/// or a list/tuple of numbers directly; anything else through numpy (`np.asarray`, or
+/// `np.hstack` for a list of arrays, as Nengo does). With `size` 0 the value is ignored (a
+/// node without output). A wrong count or a non-number is a `SimulationFailed` naming `label`.
+fn output_values(
+    py: Python<'_>,
+    y: &Bound<'_, PyAny>,
+    size: usize,
+    label: &str,
+) -> PyResult<Vec<f64>> {
+    if size == 0 {
+        return Ok(Vec::new());
+    }
+    if y.is_none() {
+        return Err(SimulationFailed::new_err(format!(
+            "{label}: the function returned None (expected {size} values)"
+        )));
+    }
+    let v = if let Ok(a) = y.cast::<PyArray1<f64>>() {
+        a.readonly().as_array().to_vec()
+    } else if let Ok(x) = y.extract::<f64>() {
+        vec![x]
+    } else if let Ok(v) = y.extract::<Vec<f64>>() {
+        v
+    } else {
+        let coerce = py.import("scpg._translate")?.getattr("_coerce")?;
+        match coerce.call1((y,)) {
+            Ok(a) => f64s(&a)?,
+            Err(e) => {
+                return Err(SimulationFailed::new_err(format!(
+                    "{label}: the function returned {}, not numbers ({e})",
+                    y.repr().map(|r| r.to_string()).unwrap_or_default()
+                )))
+            }
+        }
+    };
+    if v.len() != size {
+        return Err(SimulationFailed::new_err(format!(
+            "{label}: the function returned {} values, expected {size}",
+            v.len()
+        )));
+    }
+    Ok(v)
 }
 
 /// What every Python callback shares: where its exception goes, and whether `nef` is still
@@ -202,15 +251,17 @@ fn node(d: &Bound<'_, PyDict>, cb: &Callbacks) -> PyResult<Node> {
         "time" => {
             let f: Py<PyAny> = get(d, "fn")?.unbind();
             let cb = cb.clone();
+            let l = label.clone();
             Node::time(size_out, move |t| {
-                call_vec(&f, &cb, size_out, CallArgs::T(t))
+                call_vec(&f, &cb, &l, size_out, CallArgs::T(t))
             })
         }
         "time_input" => {
             let f: Py<PyAny> = get(d, "fn")?.unbind();
             let cb = cb.clone();
+            let l = label.clone();
             Node::time_input(size_in, size_out, move |t, x| {
-                call_vec(&f, &cb, size_out, CallArgs::TX(t, x))
+                call_vec(&f, &cb, &l, size_out, CallArgs::TX(t, x))
             })
         }
         k => {
@@ -268,7 +319,8 @@ fn connection(d: &Bound<'_, PyDict>, cb: &Callbacks) -> PyResult<Connection> {
         let size: usize = get(d, "size_mid")?.extract()?;
         let f: Py<PyAny> = f.unbind();
         let cb = cb.clone();
-        c = c.function(size, move |x| call_vec(&f, &cb, size, CallArgs::X(x)));
+        let l = c.label.clone();
+        c = c.function(size, move |x| call_vec(&f, &cb, &l, size, CallArgs::X(x)));
     }
     if let Some(t) = get_opt(d, "targets")? {
         let size: usize = get(d, "size_mid")?.extract()?;
