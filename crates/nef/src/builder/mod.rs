@@ -3,6 +3,9 @@
 //! transform folded in, filter coefficients and the step schedule — that any backend can run.
 mod connection;
 mod ensemble;
+// used by the synapse discretisation (the next change)
+#[cfg_attr(not(test), allow(dead_code))]
+mod expm;
 mod memory;
 mod model;
 mod probe;
