@@ -269,14 +269,14 @@ impl<'a> NetBuilder<'a> {
 
     /// The drive populations fed by `drive_in`, and the endpoint of each side (left, right).
     fn drive_populations(&mut self, drive_input: NodeId) -> (Vec<EnsembleId>, Vec<nef::Endpoint>) {
-        let syn = self.syn;
+        let syn = self.syn.clone();
         let mut drive_populations = Vec::new();
         let side_source: Vec<nef::Endpoint> =
             match (self.params.dynamics, self.opts.drive_population) {
                 (Dynamics::Published, DrivePopulation::Direct) => {
                     let d = self.net.add_ensemble(Ensemble::direct(2).label("drive"));
                     self.net
-                        .connect(drive_input, d, Connection::new().synapse(syn));
+                        .connect(drive_input, d, Connection::new().synapse(syn.clone()));
                     drive_populations.push(d);
                     vec![d.slice(0..1), d.slice(1..2)]
                 }
@@ -287,7 +287,7 @@ impl<'a> NetBuilder<'a> {
                         self.net.connect(
                             drive_input.slice(s..s + 1),
                             e,
-                            Connection::new().synapse(syn),
+                            Connection::new().synapse(syn.clone()),
                         );
                         drive_populations.push(e);
                         nef::Endpoint::from(e)
@@ -343,7 +343,7 @@ impl<'a> NetBuilder<'a> {
             e,
             Connection::new()
                 .transform(pert_t)
-                .synapse(self.syn)
+                .synapse(self.syn.clone())
                 .label(format!("perturbation{i}")),
         );
         self.net.connect(
@@ -364,13 +364,13 @@ impl<'a> NetBuilder<'a> {
             self.params.published,
             self.params.convergence,
         );
-        let (syn, tau_rec) = (self.syn, self.tau_rec);
+        let (syn, tau_rec) = (self.syn.clone(), self.tau_rec);
         self.net.connect(
             side.clone(),
             e.slice(2..3),
             Connection::new()
                 .function(1, move |d| vec![dm.nu_hz(d[0]) / pc.omega_gain])
-                .synapse(syn)
+                .synapse(syn.clone())
                 .label(format!("drive_nu{i}")),
         );
         self.net.connect(
@@ -378,7 +378,7 @@ impl<'a> NetBuilder<'a> {
             e.slice(3..4),
             Connection::new()
                 .function(1, move |d| vec![dm.amplitude(d[0])])
-                .synapse(syn)
+                .synapse(syn.clone())
                 .label(format!("drive_r{i}")),
         );
         self.net.connect(
@@ -405,13 +405,13 @@ impl<'a> NetBuilder<'a> {
     /// `paper`: drive → ω(d)/s_ω and R(d)/s_R, recurrence decoding τ·f(v) + [x, y].
     fn paper_dynamics(&mut self, i: usize, e: EnsembleId, side: &nef::Endpoint) {
         let (dm, a, s) = (self.params.drive, self.params.convergence, self.scales);
-        let (syn, tau_rec) = (self.syn, self.tau_rec);
+        let (syn, tau_rec) = (self.syn.clone(), self.tau_rec);
         self.net.connect(
             side.clone(),
             e.slice(2..3),
             Connection::new()
                 .function(1, move |d| vec![TAU * dm.nu_hz(d[0]) / s.omega])
-                .synapse(syn)
+                .synapse(syn.clone())
                 .label(format!("drive_omega{i}")),
         );
         self.net.connect(
@@ -419,7 +419,7 @@ impl<'a> NetBuilder<'a> {
             e.slice(3..4),
             Connection::new()
                 .function(1, move |d| vec![dm.amplitude(d[0]) / s.amplitude])
-                .synapse(syn)
+                .synapse(syn.clone())
                 .label(format!("drive_r{i}")),
         );
         self.net.connect(
@@ -445,7 +445,7 @@ impl<'a> NetBuilder<'a> {
             Dynamics::Paper => PAPER_R_FLOOR,
             Dynamics::Published => self.params.published.r_floor,
         };
-        let syn = self.syn;
+        let syn = self.syn.clone();
         let c = self.net.add_ensemble(self.ensemble(
             4,
             self.params.network.coupling_radius,
@@ -455,12 +455,12 @@ impl<'a> NetBuilder<'a> {
         self.net.connect(
             lo.slice(0..2),
             c.slice(0..2),
-            Connection::new().synapse(syn),
+            Connection::new().synapse(syn.clone()),
         );
         self.net.connect(
             up.slice(0..2),
             c.slice(2..4),
-            Connection::new().synapse(syn),
+            Connection::new().synapse(syn.clone()),
         );
         let w = p.weight / self.scales.omega;
         let (cl, sl) = (
@@ -478,7 +478,7 @@ impl<'a> NetBuilder<'a> {
                 .function(1, move |v| {
                     vec![coupling_term([v[0], v[1], v[2], v[3]], cl, sl, w, floor)]
                 })
-                .synapse(syn)
+                .synapse(syn.clone())
                 .label(format!("coupling{}_{}_to{}", p.lower, p.upper, p.lower)),
         );
         self.net.connect(
@@ -488,7 +488,7 @@ impl<'a> NetBuilder<'a> {
                 .function(1, move |v| {
                     vec![coupling_term([v[2], v[3], v[0], v[1]], cu, su, w, floor)]
                 })
-                .synapse(syn)
+                .synapse(syn.clone())
                 .label(format!("coupling{}_{}_to{}", p.lower, p.upper, p.upper)),
         );
         c

@@ -365,14 +365,31 @@ impl Node {
     }
 }
 
-/// A synapse filtering a connection or probe (docs/semantics.md §4).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A synapse filtering a connection or probe (docs/semantics.md §4). Every synapse but `None`
+/// delays its signal by one step (its output is read in the next step), like Nengo's.
+#[derive(Debug, Clone, PartialEq)]
 pub enum Synapse {
     /// No filter and no delay (`synapse=None`).
     None,
     /// First-order lowpass with time constant τ in seconds (ZOH-discretised; τ = 0 is a pure
     /// one-step delay, like Nengo's `Lowpass(0)`).
     Lowpass(f64),
+    /// Nengo's `Alpha(τ)`, τ in seconds: the transfer function `1 / (τ²s² + 2τs + 1)` (impulse
+    /// response `t/τ² · e^{−t/τ}`), ZOH-discretised; τ = 0 is a pure one-step delay.
+    Alpha(f64),
+    /// Nengo's `LinearFilter(num, den, analog)`: the transfer function `num(s) / den(s)`
+    /// (coefficients highest power first), proper (`num` no longer than `den` once its leading
+    /// zeros are dropped), `den[0] ≠ 0`. Analog coefficients are discretised by zero-order hold
+    /// at the simulator's dt (Nengo's `method="zoh"`); digital ones (`analog: false`, a transfer
+    /// function in z) are used as given.
+    LinearFilter {
+        /// Numerator coefficients, highest power first.
+        num: Vec<f64>,
+        /// Denominator coefficients, highest power first.
+        den: Vec<f64>,
+        /// Continuous-time (s) coefficients; `false` for discrete-time (z) ones.
+        analog: bool,
+    },
 }
 
 impl Synapse {

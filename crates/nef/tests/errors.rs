@@ -148,6 +148,55 @@ fn invalid_connections_are_named() {
 }
 
 #[test]
+fn bad_alpha_and_linear_filters_name_the_object_and_field() {
+    let mut net = Network::new();
+    let a = net.add_ensemble(Ensemble::new(10, 1).label("a"));
+    net.connect(a, a, Connection::new().synapse(Synapse::Alpha(f64::NAN)));
+    let e = build_err(&net).to_string();
+    assert!(
+        e.contains("connection 0") && e.contains("synapse tau = NaN") && e.contains(">= 0 s"),
+        "{e}"
+    );
+
+    let mut net = Network::new();
+    let a = net.add_ensemble(Ensemble::new(10, 1).label("a"));
+    let improper = Synapse::LinearFilter {
+        num: vec![1.0, 0.0, 0.0],
+        den: vec![0.01, 1.0],
+        analog: true,
+    };
+    net.connect(a, a, Connection::new().synapse(improper));
+    let e = build_err(&net);
+    match &e {
+        BuildError::InvalidParameter {
+            object,
+            field,
+            value,
+            allowed,
+        } => {
+            assert!(object.starts_with("connection 0"), "{e}");
+            assert_eq!(field, "synapse");
+            assert!(value.contains("num: [1.0, 0.0, 0.0]"), "{e}");
+            assert!(allowed.contains("proper"), "{e}");
+        }
+        other => panic!("{other}"),
+    }
+
+    let mut net = Network::new();
+    let n = net.add_node(Node::constant(vec![1.0]).label("n"));
+    net.probe(Probe::decoded(n).synapse(Synapse::LinearFilter {
+        num: vec![1.0],
+        den: vec![0.0, 1.0],
+        analog: false,
+    }));
+    let e = build_err(&net).to_string();
+    assert!(
+        e.contains("probe 0 of node \"n\"") && e.contains("synapse den = [0.0, 1.0]"),
+        "{e}"
+    );
+}
+
+#[test]
 fn algebraic_loop_is_an_error() {
     let mut net = Network::new();
     let x = net.add_node(Node::passthrough(1).label("x"));

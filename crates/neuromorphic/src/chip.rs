@@ -100,10 +100,11 @@ impl ChipProbes {
     fn new(net: &Network, model: &Model, host: &HostPart, dt: f64) -> Self {
         ChipProbes {
             on_chip: host.probes.iter().map(Option::is_none).collect(),
+            // the chip probes' synapses were checked by `chip_probes`
             filter: net
                 .probes
                 .iter()
-                .map(|p| host::probe_filter_coef(p.synapse, dt))
+                .map(|p| host::probe_filter_coef(&p.synapse, dt).ok().flatten())
                 .collect(),
             period: model.probes.iter().map(|p| p.period_steps).collect(),
             keep: net.probes.iter().map(|p| p.keep_history).collect(),
@@ -363,6 +364,26 @@ pub fn lif_params(t: &dyn nef::NeuronType) -> Option<nef::Lif> {
     }
 }
 
+/// The time constant (s) of a synapse that a chip model filters with: 0 for `Synapse::None`
+/// and `Lowpass(0)`, τ for `Lowpass(τ)`. The modelled toolchains filter with first-order
+/// lowpasses only: any other synapse is [`NeuroError::Unsupported`] naming `object`.
+pub(crate) fn chip_synapse_tau(
+    s: &nef::Synapse,
+    object: impl FnOnce() -> String,
+    backend: &'static str,
+) -> Result<f64, NeuroError> {
+    match s {
+        nef::Synapse::None => Ok(0.0),
+        nef::Synapse::Lowpass(t) => Ok(*t),
+        other => Err(NeuroError::Unsupported {
+            object: object(),
+            what: format!("synapse {other:?} on the chip"),
+            backend,
+            hint: "Lowpass or no synapse on connections into chip objects".into(),
+        }),
+    }
+}
+
 /// LIF parameters of an ensemble: (τ_rc s, τ_ref s, amplitude).
 pub type LifParams = (f64, f64, f64);
 
@@ -440,6 +461,14 @@ pub(crate) fn chip_probes<'a>(
             continue;
         }
         let bp = &model.probes[pi];
+        if let Err(what) = host::probe_filter_coef(&p.synapse, dt) {
+            return Err(NeuroError::Unsupported {
+                object: bp.name.clone(),
+                what,
+                backend,
+                hint: "a Lowpass probe synapse, or none".into(),
+            });
+        }
         let ens = match p.target.target {
             nef::Target::Ensemble(e) | nef::Target::Neurons(e) => e.0,
             nef::Target::Node(_) => unreachable!("node probes are on the host"),

@@ -221,7 +221,7 @@ pub fn split(
                 let size = conn_size_out(net, ci);
                 let node = h.add_node(Node::external(size).label(format!("receive {ci}")));
                 let hc = Connection::new()
-                    .synapse(c.synapse)
+                    .synapse(c.synapse.clone())
                     .label(format!("{} (host part)", net.connection_name(ci)));
                 h.connect(node, remap(post), hc);
                 recvs.push(RecvLink {
@@ -268,11 +268,13 @@ pub fn split(
 }
 
 /// A first-order lowpass on a recorded chip signal (`Lowpass.filt`: `y ← a·y + (1 − a)·x`,
-/// output after the update), `a = e^{−dt/τ}`.
-pub fn probe_filter_coef(s: Synapse, dt: f64) -> Option<f64> {
+/// output after the update), `a = e^{−dt/τ}`: `Ok(None)` for no synapse, `Err` (the synapse,
+/// in words) for one the chip models do not record through (`Alpha`, `LinearFilter`).
+pub fn probe_filter_coef(s: &Synapse, dt: f64) -> Result<Option<f64>, String> {
     match s {
-        Synapse::None => None,
-        Synapse::Lowpass(0.0) => Some(0.0),
-        Synapse::Lowpass(t) => Some((-dt / t).exp()),
+        Synapse::None => Ok(None),
+        Synapse::Lowpass(t) if *t == 0.0 => Ok(Some(0.0)),
+        Synapse::Lowpass(t) => Ok(Some((-dt / t).exp())),
+        other => Err(format!("probe synapse {other:?}")),
     }
 }

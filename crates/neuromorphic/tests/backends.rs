@@ -246,6 +246,41 @@ fn bad_inputs_are_typed_errors() {
 }
 
 #[test]
+fn synapses_other_than_lowpass_run_on_the_host_only() {
+    let alpha = Synapse::Alpha(0.005);
+    let err = |f: &BackendFactory, net: &Network| match f(net, 0.001, 0) {
+        Err(e) => Some(e.to_string()),
+        Ok(_) => None,
+    };
+    for (name, f) in factories().into_iter().skip(1) {
+        // chip -> chip: unsupported, naming the connection
+        let (mut net, ..) = channel(20);
+        net.connections[1].2.synapse = alpha.clone();
+        let e = err(&f, &net).unwrap_or_else(|| panic!("{name}: Alpha on chip accepted"));
+        assert!(
+            e.contains("connection 1") && e.contains("Alpha(0.005)"),
+            "{name}: {e}"
+        );
+        // a probe of a chip object: unsupported, naming the probe
+        let (mut net, ..) = channel(20);
+        net.probes[0].synapse = alpha.clone();
+        let e = err(&f, &net).unwrap_or_else(|| panic!("{name}: Alpha chip probe accepted"));
+        assert!(
+            e.contains("probe 0") && e.contains("Alpha(0.005)"),
+            "{name}: {e}"
+        );
+        // chip -> host node and a probe of a host node: the host's nef filters them
+        let (mut net, u, _, po) = channel(20);
+        net.connections[2].2.synapse = alpha.clone();
+        net.probes[1].synapse = alpha.clone();
+        let mut s = f(&net, 0.001, 0).unwrap_or_else(|e| panic!("{name}: {e}"));
+        s.set_input(u, &[0.5]).unwrap();
+        s.run_steps(50).unwrap();
+        assert_eq!(s.data(po).rows(), 50, "{name}");
+    }
+}
+
+#[test]
 fn spinnaker_host_io_every_10_ms() {
     // External input → chip and chip → host node: values cross every transmission period
     let (net, u, _, po) = channel(50);

@@ -1,6 +1,7 @@
 //! Connections: validation, classification into sources and sinks, decode jobs, and the
 //! transforms folded into the decoders.
 
+use super::filter::build_filter;
 use super::model::*;
 use super::solve::DecodeJob;
 use super::validate::*;
@@ -85,7 +86,7 @@ pub(crate) fn build_connections(
                 });
             }
         }
-        let filter_a = filter_coef(&name, &c.synapse, dt)?;
+        let filter = build_filter(&name, &c.synapse, dt)?;
         if c.full_weights {
             let neural = |t: &Target| matches!(t, Target::Ensemble(e) if matches!(net.ensembles[e.0].neuron_type, NeuronModel::Neural(_)));
             if !(neural(&pre.target) && neural(&post.target)) {
@@ -164,7 +165,7 @@ pub(crate) fn build_connections(
             source,
             sink,
             size_out,
-            filter_a,
+            filter,
             solver_rmses: vec![],
         });
     }

@@ -1,11 +1,11 @@
 //! The build step (docs/semantics.md §2, §3, §6): turns a [`Network`] description into a
 //! [`Model`] of plain arrays — gains, biases, encoders, eval points, factored decoders with the
-//! transform folded in, filter coefficients and the step schedule — that any backend can run.
+//! transform folded in, the discretised synapses ([`Filter`]) and the step schedule — that any
+//! backend can run.
 mod connection;
 mod ensemble;
-// used by the synapse discretisation (the next change)
-#[cfg_attr(not(test), allow(dead_code))]
 mod expm;
+mod filter;
 mod memory;
 mod model;
 mod probe;
@@ -16,8 +16,8 @@ mod validate;
 pub use ensemble::default_n_eval_points;
 pub use memory::{available_memory_bytes, check_build_memory, estimate_build_bytes};
 pub use model::{
-    BuildOptions, BuildStats, BuiltConnection, BuiltEnsemble, BuiltProbe, CachePolicy, Model,
-    ProbeSource, ProgressFn, Signal, Sink, Source,
+    BuildOptions, BuildStats, BuiltConnection, BuiltEnsemble, BuiltProbe, CachePolicy, Filter,
+    Model, ProbeSource, ProgressFn, Signal, Sink, Source, StateSpace,
 };
 pub use solve::{activities, clear_upper_simd_state, lstsq_l2, Solved};
 pub use validate::apply_transform;

@@ -1,6 +1,7 @@
 //! What the build produces: the built ensembles, connections and probes of a [`Model`], and
 //! the build's options and statistics.
 
+pub use super::filter::{Filter, StateSpace};
 use crate::cpu::CpuFeatures;
 use crate::network::*;
 use crate::neurons::NeuronType;
@@ -150,8 +151,8 @@ pub struct BuiltConnection {
     pub sink: Sink,
     /// Size of the value.
     pub size_out: usize,
-    /// Lowpass coefficient a = e^{-dt/τ} (ZOH), or `None` for `synapse=None`.
-    pub filter_a: Option<f64>,
+    /// The built synapse ([`Filter::None`] for `synapse=None`).
+    pub filter: Filter,
     /// RMS decoding error per function output over the eval points (decoded sources only).
     pub solver_rmses: Vec<f64>,
 }
@@ -185,8 +186,8 @@ pub struct BuiltProbe {
     pub source: ProbeSource,
     /// Slice of the source recorded.
     pub slice: Range<usize>,
-    /// Lowpass coefficient, or `None`.
-    pub filter_a: Option<f64>,
+    /// The built synapse ([`Filter::None`] records the value as it is).
+    pub filter: Filter,
     /// Sampling period in steps (1 = every step).
     pub period_steps: f64,
     /// Keep every row, or only the latest.

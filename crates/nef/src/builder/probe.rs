@@ -1,6 +1,7 @@
 //! Probes: what each records, its synapse and sampling, and its decode job.
 
 use super::connection::JobIndex;
+use super::filter::build_filter;
 use super::model::*;
 use super::solve::DecodeJob;
 use super::validate::*;
@@ -18,7 +19,7 @@ pub(crate) fn build_probes(
     let mut probes = Vec::with_capacity(net.probes.len());
     for (pi, p) in net.probes.iter().enumerate() {
         let name = format!("probe {pi} of {}", net.target_name(&p.target.target));
-        let filter_a = filter_coef(&name, &p.synapse, dt)?;
+        let filter = build_filter(&name, &p.synapse, dt)?;
         let period_steps = match p.sample_every {
             None => 1.0,
             Some(s) if s.is_finite() && s >= dt => s / dt,
@@ -101,7 +102,7 @@ pub(crate) fn build_probes(
             name,
             source,
             slice,
-            filter_a,
+            filter,
             period_steps,
             keep_history: p.keep_history,
         });

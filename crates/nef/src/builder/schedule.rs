@@ -18,7 +18,7 @@ pub(crate) fn schedule(
     };
     let mut adj: Vec<Vec<usize>> = vec![Vec::new(); n_obj];
     let mut indeg = vec![0usize; n_obj];
-    for c in conns.iter().filter(|c| c.filter_a.is_none()) {
+    for c in conns.iter().filter(|c| c.filter.is_none()) {
         let from = match &c.source {
             Source::Decoded { ens, .. } => *ens,
             Source::Value { signal, .. } => obj_of_signal(signal),

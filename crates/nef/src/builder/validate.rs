@@ -1,5 +1,5 @@
 //! Checks and small conversions shared by the build's parts: errors naming the object,
-//! slices, synapse coefficients, transform shapes, endpoint sizes.
+//! slices, transform shapes, endpoint sizes.
 
 use crate::error::BuildError;
 use crate::network::*;
@@ -33,18 +33,6 @@ pub(crate) fn resolve_slice(
             end: r.end,
             size,
         }),
-    }
-}
-
-pub(crate) fn filter_coef(object: &str, s: &Synapse, dt: f64) -> Result<Option<f64>, BuildError> {
-    match s {
-        Synapse::None => Ok(None),
-        Synapse::Lowpass(tau) => {
-            if !(tau.is_finite() && *tau >= 0.0) {
-                return Err(invalid(object, "synapse tau", tau, "finite, >= 0 s"));
-            }
-            Ok(Some(if *tau == 0.0 { 0.0 } else { (-dt / tau).exp() }))
-        }
     }
 }
 

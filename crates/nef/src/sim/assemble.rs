@@ -5,7 +5,7 @@ use super::decode::{merge_decoders, MergedDecoders};
 use super::options::ProbeData;
 use super::options::{zero_threads, SimCounters};
 use super::state::{padded_zeros, ConnState, EnsState, ProbeState, Simulator};
-use crate::builder::{Model, ProbeSource, Signal, Sink, Source};
+use crate::builder::{Filter, Model, ProbeSource, Signal, Sink, Source};
 use crate::error::BuildError;
 use crate::network::NodeOutput;
 use crate::neurons::StepOutput;
@@ -75,7 +75,7 @@ impl Simulator {
                 }
                 Source::Value { signal, .. } => signal_object(signal, n_ens),
             };
-            if c.filter_a.is_none() {
+            if c.filter.is_none() {
                 plan[obj_level[pre_obj]].2.push(ci);
                 continue;
             }
@@ -190,7 +190,7 @@ impl Simulator {
             claim(ci, "the calling thread".to_string())?;
         }
         for (ci, c) in m.connections.iter().enumerate() {
-            if c.filter_a.is_some() && writer[ci].is_none() {
+            if !c.filter.is_none() && writer[ci].is_none() {
                 return Err(format!("filtered connection {ci} is never updated"));
             }
         }
@@ -296,7 +296,7 @@ impl Simulator {
         let filter_states = || -> Vec<Vec<f64>> {
             m.connections
                 .iter()
-                .map(|c| padded_zeros(if c.filter_a.is_some() { c.size_out } else { 0 }))
+                .map(|c| padded_zeros(c.filter.state_len(c.size_out)))
                 .collect()
         };
         self.filt = filter_states();
@@ -307,10 +307,17 @@ impl Simulator {
             .zip(probe_dec)
             .map(|(p, dec)| {
                 let w = p.slice.len();
+                // Lowpass updates its state in place; the other filters step from one buffer
+                // into the other
+                let next = match p.filter {
+                    Filter::None | Filter::Lowpass { .. } => 0,
+                    _ => p.filter.state_len(w),
+                };
                 ProbeState {
                     dec,
                     value: vec![0.0; w],
-                    filt: vec![0.0; w],
+                    filt: vec![0.0; p.filter.state_len(w).max(w)],
+                    filt_next: vec![0.0; next],
                     scratch: Vec::new(),
                     data: ProbeData {
                         width: w,

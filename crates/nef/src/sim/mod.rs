@@ -1,14 +1,18 @@
 //! The CPU reference simulator (docs/semantics.md §4): Nengo's step order and delays — one step of
-//! delay per filtered hop, none for `synapse=None` — ZOH Lowpass filters and event-driven
-//! decoding (the decoder rows of the neurons that spiked are summed).
+//! delay per filtered hop, none for `synapse=None` — ZOH Lowpass and general linear filters
+//! ([`crate::builder::Filter`]) and event-driven decoding (the decoder rows of the neurons that
+//! spiked are summed).
 //!
 //! One step at time t = n·dt:
-//! 1. inputs reset; every filtered connection adds its filter state (from the end of step n−1);
+//! 1. inputs reset; every filtered connection adds its filter output (from the end of step n−1);
 //! 2. objects run level by level in the order of the `synapse=None` graph: nodes compute their
 //!    output, ensembles encode and step their neurons (in parallel), then the unfiltered
 //!    connections leaving that level add their value into their targets;
-//! 3. every filtered connection updates its state from this step's value: `X ← a·X + (1 − a)·u`;
-//! 4. probes record (a filtered probe records its state before its own update, like Nengo).
+//! 3. every filtered connection updates its state from this step's value: `X ← a·X + (1 − a)·u`
+//!    for Lowpass, the step form of its `Filter` otherwise (the output y it computes is what
+//!    the sinks add in step n+1);
+//! 4. probes record (a filtered probe records its filter's output before its own update, like
+//!    Nengo).
 //!
 //! How the work is split (same results as the order above): each neural ensemble is one task
 //! of the parallel loop of its level that also does the parts of steps 1 and 3 that are its

@@ -44,7 +44,11 @@ pub(crate) struct ProbeState {
     /// Decoded probes: per component, (column of the ensemble's `dec_val`, factor).
     pub(crate) dec: Vec<(usize, f64)>,
     pub(crate) value: Vec<f64>,
+    /// The probe filter's state buffer `[y | X]` (see [`crate::builder::Filter`]).
     pub(crate) filt: Vec<f64>,
+    /// The buffer the filters other than Lowpass step into (swapped with `filt`); empty for
+    /// Lowpass and `None`.
+    pub(crate) filt_next: Vec<f64>,
     pub(crate) scratch: Vec<f64>,
     pub(crate) data: ProbeData,
 }
@@ -65,7 +69,8 @@ pub struct Simulator {
     /// factor); empty for the others.
     pub(crate) conn_dec: Vec<Vec<(usize, f64)>>,
     /// Filter state of each connection (empty for unfiltered ones), as of the end of the last
-    /// step; only read during a step.
+    /// step; only read during a step. The sinks read its first `size_out` values, the filter's
+    /// output (the state buffer `[y | X]` of [`crate::builder::Filter`]).
     pub(crate) filt: Vec<Vec<f64>>,
     /// The filter states this step writes (swapped with `filt` at its end).
     pub(crate) filt_next: Vec<Vec<f64>>,

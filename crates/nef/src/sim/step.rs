@@ -3,7 +3,9 @@
 
 use super::decode::{decode, neuron_vector};
 use super::state::{ConnState, EnsState, Simulator};
-use crate::builder::{apply_transform, check_output, Model, ProbeSource, Signal, Sink, Source};
+use crate::builder::{
+    apply_transform, check_output, Filter, Model, ProbeSource, Signal, Sink, Source,
+};
 use crate::error::SimError;
 use crate::network::NodeOutput;
 
@@ -63,11 +65,11 @@ impl Simulator {
             v.fill(0.0);
         }
         for &ci in &self.serial_sums {
-            let sink = &model.connections[ci].sink;
+            let c = &model.connections[ci];
             add_to_sink(
                 model,
-                sink,
-                &self.filt[ci],
+                &c.sink,
+                &self.filt[ci][..c.size_out],
                 &mut self.ens,
                 &mut self.node_in,
             );
@@ -122,7 +124,6 @@ impl Simulator {
         let side = || {
             for &ci in &self.side_updates[level] {
                 let c = &model.connections[ci];
-                let a = c.filter_a.expect("a filtered connection");
                 // SAFETY: the ensemble tasks touch neither `conns` nor the next states of
                 // connections from nodes and Direct ensembles, and the signals read here
                 // (node outputs, Direct ensembles' inputs) are not written during the loop
@@ -136,7 +137,7 @@ impl Simulator {
                     *g = Some(at.bad(&c.name, p));
                     return;
                 }
-                lowpass_update(a, &self.filt[ci], &cs.value, next);
+                filter_update(&c.filter, &self.filt[ci], &cs.value, next);
             }
         };
         let task = EnsembleTask {
@@ -202,7 +203,6 @@ impl Simulator {
     fn update_remaining_filters(&mut self, model: &Model, at: StepAt) -> Result<(), SimError> {
         for &ci in &self.serial_updates {
             let c = &model.connections[ci];
-            let a = c.filter_a.expect("a filtered connection");
             let cs = &mut self.conns[ci];
             compute_value(
                 model,
@@ -213,13 +213,18 @@ impl Simulator {
                 cs,
             )
             .map_err(|p| at.bad(&c.name, p))?;
-            lowpass_update(a, &self.filt[ci], &cs.value, &mut self.filt_next[ci]);
+            filter_update(
+                &c.filter,
+                &self.filt[ci],
+                &cs.value,
+                &mut self.filt_next[ci],
+            );
         }
         Ok(())
     }
 
-    /// Step 4: probes record (a filtered probe records its state before its own update, like
-    /// Nengo).
+    /// Step 4: probes record (a filtered probe records its filter's output as of the last step,
+    /// before its own update, like Nengo).
     fn record_probes(&mut self, model: &Model, at: StepAt) {
         let (step, t) = (at.step, at.time_s);
         for (pi, p) in model.probes.iter().enumerate() {
@@ -260,8 +265,14 @@ impl Simulator {
                 ps.data.data.clear();
                 ps.data.times.clear();
             }
-            match p.filter_a {
-                Some(a) => {
+            match &p.filter {
+                Filter::None => {
+                    if record {
+                        ps.data.data.extend_from_slice(&ps.value);
+                        ps.data.times.push(t);
+                    }
+                }
+                Filter::Lowpass { a } => {
                     if record {
                         ps.data.data.extend_from_slice(&ps.filt);
                         ps.data.times.push(t);
@@ -271,11 +282,15 @@ impl Simulator {
                         *x = a * *x + b * u;
                     }
                 }
-                None => {
+                f => {
+                    let w = ps.value.len();
                     if record {
-                        ps.data.data.extend_from_slice(&ps.value);
+                        ps.data.data.extend_from_slice(&ps.filt[..w]);
                         ps.data.times.push(t);
                     }
+                    let value = &ps.value;
+                    f.step(w, &ps.filt, &mut ps.filt_next, |i| value[i]);
+                    std::mem::swap(&mut ps.filt, &mut ps.filt_next);
                 }
             }
         }
@@ -411,6 +426,16 @@ pub(crate) fn lowpass_update(a: f64, x: &[f64], u: &[f64], next: &mut [f64]) {
     }
 }
 
+/// One step of a connection's filter from this step's value `u`: Lowpass by
+/// [`lowpass_update`], the others by [`Filter::step`] (the state buffers `[y | X]`).
+#[inline]
+pub(crate) fn filter_update(f: &Filter, x: &[f64], u: &[f64], next: &mut [f64]) {
+    match f {
+        Filter::Lowpass { a } => lowpass_update(*a, x, u, next),
+        f => f.step(u.len(), x, next, |i| u[i]),
+    }
+}
+
 /// What the task of one neural ensemble reads and writes (see the module docs).
 pub(crate) struct EnsembleTask<'a> {
     model: &'a Model,
@@ -440,7 +465,8 @@ impl EnsembleTask<'_> {
             st.input.fill(0.0);
             st.neuron_in.fill(0.0);
             for &ci in &self.incoming[i] {
-                add_into_ensemble(model, &model.connections[ci].sink, &self.filt[ci], st);
+                let c = &model.connections[ci];
+                add_into_ensemble(model, &c.sink, &self.filt[ci][..c.size_out], st);
             }
         }
         let Some(t) = &e.neuron else { return };
@@ -477,15 +503,21 @@ impl EnsembleTask<'_> {
             );
         }
         for &ci in &self.outgoing[i] {
-            let a = model.connections[ci]
-                .filter_a
-                .expect("a filtered connection");
-            let b = 1.0 - a;
             // SAFETY: the caller's guarantee: this task alone writes this entry
             let next = unsafe { &mut *self.filt_next.at(ci) };
+            let dec = &self.dec[ci];
             // the value f·dec_val goes straight into the filter (`lowpass_update`'s operations)
-            for ((n, x), &(col, f)) in next.iter_mut().zip(&self.filt[ci]).zip(&self.dec[ci]) {
-                *n = a * *x + b * (f * st.dec_val[col]);
+            match &model.connections[ci].filter {
+                Filter::Lowpass { a } => {
+                    let (a, b) = (*a, 1.0 - a);
+                    for ((n, x), &(col, f)) in next.iter_mut().zip(&self.filt[ci]).zip(dec) {
+                        *n = a * *x + b * (f * st.dec_val[col]);
+                    }
+                }
+                filter => filter.step(dec.len(), &self.filt[ci], next, |k| {
+                    let (col, f) = dec[k];
+                    f * st.dec_val[col]
+                }),
             }
         }
     }

@@ -6,11 +6,11 @@ use super::discretize::*;
 use super::model::{
     Axon, Block, BlockKind, ChipProbe, InputNeurons, LoihiModel, LoihiOptions, Readout, Syn,
 };
-use crate::chip::{chip_probes, LifParams, ProbeRead};
+use crate::chip::{chip_probes, chip_synapse_tau, LifParams, ProbeRead};
 use crate::error::NeuroError;
 use crate::host::{self, HostPart};
 use nef::builder::Source;
-use nef::{Model, Network, ProbeAttr, Synapse, Target};
+use nef::{Model, Network, ProbeAttr, Target};
 
 /// Preset10DecodeNeurons (`docs/semantics.md` §9): 10 on/off pairs, intercepts linspace(−1.171,
 /// 0.484), max rates linspace(171.186, 74.620) Hz, LoihiSpikingRectifiedLinear. Returns (gains,
@@ -414,7 +414,8 @@ impl Builder<'_> {
             syn: s,
             map: src.map,
         });
-        self.configure_filter(pb, synapse_tau(c.synapse))
+        let tau = chip_synapse_tau(&c.synapse, || net.connection_name(ci), "loihi")?;
+        self.configure_filter(pb, tau)
     }
 
     /// A decoded connection into ensemble `post`: a block of 2·d·10 on/off decode neurons
@@ -473,7 +474,8 @@ impl Builder<'_> {
             syn: s,
             map: src.map,
         });
-        self.configure_filter(db, synapse_tau(c.synapse))?;
+        let tau = chip_synapse_tau(&c.synapse, || net.connection_name(ci), "loihi")?;
+        self.configure_filter(db, tau)?;
         let es = self.encoders_syn(post, "decode_neuron_encoders", dn.scale);
         let map = (0..nd)
             .map(|m| {
@@ -637,14 +639,6 @@ impl Builder<'_> {
             }
         }
         Ok(offset)
-    }
-}
-
-/// A connection synapse's filter τ (s): 0 for `Synapse::None`.
-fn synapse_tau(s: Synapse) -> f64 {
-    match s {
-        Synapse::None => 0.0,
-        Synapse::Lowpass(t) => t,
     }
 }
 

@@ -5,12 +5,12 @@
 
 use super::emulator::{EnsFix, Origin, Receiver, SpProbe, SpinnakerBoard, Stream};
 use super::neuron::LifFix;
-use crate::chip::{chip_probes, LifParams, ProbeRead};
+use crate::chip::{chip_probes, chip_synapse_tau, LifParams, ProbeRead};
 use crate::error::NeuroError;
 use crate::fixed::S1615;
 use crate::host::{self, HostPart};
 use nef::builder::{Sink, Source};
-use nef::{Model, Network, NodeOutput, ProbeAttr, Synapse, Target};
+use nef::{Model, Network, NodeOutput, ProbeAttr, Target};
 
 /// The board of `net` built into `model`, with the host part `host`, per-ensemble LIF
 /// parameters and the host I/O period in steps.
@@ -62,15 +62,14 @@ fn board_ensembles(model: &Model, params: &[Option<LifParams>]) -> Vec<Option<En
         .collect()
 }
 
-/// The receiver filter `y ← a·y + b·x` of a synapse in S16.15.
-fn filter_fix(s: Synapse, dt: f64) -> (S1615, S1615) {
-    match s {
-        Synapse::None => (S1615::ZERO, S1615::ONE),
-        Synapse::Lowpass(0.0) => (S1615::ZERO, S1615::ONE),
-        Synapse::Lowpass(t) => {
-            let a = (-dt / t).exp();
-            (S1615::from_f64(a), S1615::from_f64(1.0 - a))
-        }
+/// The receiver filter `y ← a·y + b·x` in S16.15 of a synapse of time constant `tau` (s; 0 for
+/// none).
+fn filter_fix(tau: f64, dt: f64) -> (S1615, S1615) {
+    if tau == 0.0 {
+        (S1615::ZERO, S1615::ONE)
+    } else {
+        let a = (-dt / tau).exp();
+        (S1615::from_f64(a), S1615::from_f64(1.0 - a))
     }
 }
 
@@ -126,7 +125,8 @@ fn streams(
             let Sink::EnsembleIn(pe, r) = &bc.sink else {
                 unreachable!("chip post is an ensemble")
             };
-            let (a, b) = filter_fix(c.synapse, dt);
+            let tau = chip_synapse_tau(&c.synapse, || name.clone(), "spinnaker")?;
+            let (a, b) = filter_fix(tau, dt);
             Some(Receiver {
                 post: *pe,
                 dims: r.clone(),
