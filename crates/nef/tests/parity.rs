@@ -366,3 +366,175 @@ fn spiking_rectified_linear_trace_matches_nengo_bit_for_bit() {
         "the trace has steps with several spikes of one neuron"
     );
 }
+
+/// The synapses checked against Nengo: nef's and the `synapse` spec of `nengo_ref.py`.
+fn synapse_cases() -> Vec<(&'static str, Synapse, serde_json::Value)> {
+    let lf = |num: &[f64], den: &[f64], analog: bool| {
+        (
+            Synapse::LinearFilter {
+                num: num.to_vec(),
+                den: den.to_vec(),
+                analog,
+            },
+            json!({"kind": "linear", "num": num, "den": den, "analog": analog}),
+        )
+    };
+    let mut cases = vec![
+        (
+            "lowpass 5 ms",
+            Synapse::Lowpass(0.005),
+            json!({"kind": "lowpass", "tau": 0.005}),
+        ),
+        (
+            "lowpass 0",
+            Synapse::Lowpass(0.0),
+            json!({"kind": "lowpass", "tau": 0.0}),
+        ),
+        (
+            "alpha 5 ms",
+            Synapse::Alpha(0.005),
+            json!({"kind": "alpha", "tau": 0.005}),
+        ),
+        (
+            "alpha 0.2 ms",
+            Synapse::Alpha(0.0002),
+            json!({"kind": "alpha", "tau": 0.0002}),
+        ),
+        (
+            "alpha 0",
+            Synapse::Alpha(0.0),
+            json!({"kind": "alpha", "tau": 0.0}),
+        ),
+    ];
+    let linear: [(&'static str, &[f64], &[f64], bool); 11] = [
+        ("analog 0, gain", &[2.0], &[4.0], true),
+        ("analog 1, no D", &[1.0], &[0.02, 1.0], true),
+        ("analog 1, D", &[1.0, 0.5], &[0.01, 1.0], true),
+        ("analog 2, no D", &[1.0, 0.5], &[0.01, 0.2, 1.0], true),
+        ("analog 2, D", &[0.002, 1.0, 0.5], &[0.01, 0.2, 1.0], true),
+        ("analog 3, no D", &[1.0], &[1e-6, 3e-4, 0.03, 1.0], true),
+        (
+            "analog 3, D",
+            &[5e-7, 1e-4, 0.01, 1.0],
+            &[1e-6, 3e-4, 0.03, 1.0],
+            true,
+        ),
+        ("analog 2, fast", &[1.0], &[1e-8, 2e-4, 1.0], true),
+        ("digital 1", &[0.1], &[1.0, -0.9], false),
+        ("digital 2, no D", &[0.02, 0.01], &[1.0, -1.6, 0.64], false),
+        ("digital 2, D", &[0.5, 0.1, 0.05], &[2.0, -1.0, 0.12], false),
+    ];
+    for (name, num, den, analog) in linear {
+        let (s, j) = lf(num, den, analog);
+        cases.push((name, s, j));
+    }
+    cases
+}
+
+/// nef's built filter in Nengo's terms: (step form, A rows, B, C, D); `None` for Lowpass, which
+/// keeps its own closed form.
+type Ss = (&'static str, Vec<Vec<f64>>, Vec<f64>, Vec<f64>, Vec<f64>);
+fn nengo_form(f: &builder::Filter) -> Option<Ss> {
+    use builder::Filter as F;
+    Some(match f {
+        F::None | F::Lowpass { .. } => return None,
+        F::NoX { d } => ("NoX", vec![], vec![], vec![], vec![*d]),
+        // OneX keeps a = A and b = C·B only: compared against Nengo's A and C·B
+        F::OneX { a, b } => ("OneX", vec![vec![*a]], vec![], vec![*b], vec![0.0]),
+        F::NoD(s) | F::General(s) => (
+            if matches!(f, F::NoD(_)) {
+                "NoD"
+            } else {
+                "General"
+            },
+            s.a.chunks(s.order).map(<[f64]>::to_vec).collect(),
+            s.b.clone(),
+            s.c.clone(),
+            vec![s.d],
+        ),
+    })
+}
+
+/// (max |a − b|, that over max |b|).
+fn max_diff(a: &[f64], b: &[f64]) -> (f64, f64) {
+    assert_eq!(a.len(), b.len());
+    let d = a
+        .iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    let s = b.iter().fold(0.0f64, |m, y| m.max(y.abs()));
+    (d, if s > 0.0 { d / s } else { d })
+}
+
+#[test]
+fn synapses_match_nengo_on_connections_and_probes() {
+    let (dt, steps) = (0.001, 300usize);
+    // two channels: a step with a fast sinusoid on it, and uniform noise
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let signal: Vec<Vec<f64>> = (1..=steps)
+        .map(|n| {
+            let t = n as f64 * dt;
+            let step = if n >= 20 { 1.0 } else { 0.0 };
+            vec![
+                step + 0.5 * (2.0 * std::f64::consts::PI * 7.0 * t).sin(),
+                rng.random_range(-1.0..1.0),
+            ]
+        })
+        .collect();
+    for (name, syn, spec) in synapse_cases() {
+        let r = nengo(json!({"cmd": "synapse", "dt": dt, "signal": signal, "synapse": spec}));
+        let mut net = Network::new();
+        let sig = signal.clone();
+        let stim = net.add_node(Node::time(2, move |t| {
+            let n = (t / dt).round() as usize;
+            sig[n - 1].clone()
+        }));
+        let b = net.add_node(Node::passthrough(2));
+        net.connect(stim, b, Connection::new().synapse(syn.clone()));
+        let p_conn = net.probe(Probe::decoded(b));
+        let p_probe = net.probe(Probe::decoded(stim).synapse(syn.clone()));
+        let mut sim = Simulator::with_options(&net, dt, 0, opts(1)).unwrap();
+        sim.run_steps(steps as u64).unwrap();
+        let flat = |v: &serde_json::Value| matf(v).concat();
+        let (conn_abs, conn_rel) = max_diff(&sim.data(p_conn).data, &flat(&r["conn"]));
+        let (probe_abs, probe_rel) = max_diff(&sim.data(p_probe).data, &flat(&r["probe"]));
+        let mut line = format!(
+            "{name:16} conn max|Δ| {conn_abs:.2e} (rel {conn_rel:.2e}), probe max|Δ| \
+             {probe_abs:.2e} (rel {probe_rel:.2e})"
+        );
+        assert!(conn_rel <= 1e-12 && probe_rel <= 1e-12, "{line}");
+        // the discretised system, entry by entry, and the step form Nengo picks (for 2 values)
+        let f = &sim.model().connections[0].filter;
+        assert_eq!(*f, sim.model().probes[1].filter);
+        if let Some((form, a, bv, c, d)) = nengo_form(f) {
+            assert_eq!(form, r["step"].as_str().unwrap(), "{name}: step form");
+            let (na, nb, nc, nd) = (matf(&r["A"]), vecf(&r["B"]), vecf(&r["C"]), vecf(&r["D"]));
+            let mut worst = 0.0f64;
+            let mut exact = true;
+            let mut cmp = |x: &[f64], y: &[f64]| {
+                let (abs, rel) = max_diff(x, y);
+                exact &= abs == 0.0;
+                worst = worst.max(rel);
+            };
+            if form == "OneX" {
+                cmp(&a[0], &na[0]);
+                cmp(&c, &[nc[0] * nb[0]]);
+            } else if form != "NoX" {
+                cmp(&a.concat(), &na.concat());
+                cmp(&bv, &nb);
+                cmp(&c, &nc);
+            }
+            cmp(&d, &nd);
+            line += &format!(
+                ", {form}: A B C D {}",
+                if exact {
+                    "bit for bit".to_string()
+                } else {
+                    format!("max rel Δ {worst:.2e}")
+                }
+            );
+            assert!(worst <= 1e-13, "{line}");
+        }
+        println!("{line}");
+    }
+}

@@ -6,7 +6,8 @@ to stdout. Nothing else is written to stdout (anything printed while computing i
 stderr). On bad input or any failure: a message on stderr and exit status 1.
 
 Commands (see README.md next to this file): gain_bias, max_rates_intercepts, lif_rates,
-lif_trace, decoders, betaincinv, delay_table, channel_rmse.
+lif_trace, relu, spiking_relu_trace, decoders, betaincinv, delay_table, synapse,
+channel_rmse.
 
 Units: times in s, rates in Hz, currents dimensionless (threshold 1).
 """
@@ -339,6 +340,58 @@ def cmd_delay_table(args):
     return {"cases": cases, **extra}
 
 
+def _synapse(args):
+    """The synapse described by `args['synapse']`: {"kind": "lowpass"|"alpha", "tau"} or
+    {"kind": "linear", "num", "den", "analog"}."""
+    spec = _get(args, "synapse")
+    if not isinstance(spec, dict):
+        raise InputError("key 'synapse' must be an object with a key 'kind'")
+    kind = _get(spec, "kind")
+    if kind in ("lowpass", "alpha"):
+        tau = _number(spec, "tau", low=0.0)
+        return nengo.Lowpass(tau) if kind == "lowpass" else nengo.Alpha(tau)
+    if kind == "linear":
+        num = _array(spec, "num", 1)
+        den = _array(spec, "den", 1)
+        analog = _get(spec, "analog")
+        if not isinstance(analog, bool):
+            raise InputError("key 'synapse.analog' must be true or false")
+        return nengo.LinearFilter(num, den, analog=analog)
+    raise InputError(f"key 'synapse.kind' = {kind!r} must be one of ['alpha', 'linear', 'lowpass']")
+
+
+def cmd_synapse(args):
+    """A signal through a synapse on a connection and on a probe, plus the discretised system."""
+    dt = _number(args, "dt", low=0.0, low_open=True, high=0.1)
+    signal = _array(args, "signal", 2)
+    steps, d = signal.shape
+    synapse = _synapse(args)
+
+    def stim_fn(t):
+        n = int(round(t / dt))
+        return signal[n - 1] if 1 <= n <= steps else np.zeros(d)
+
+    with nengo.Network(seed=0) as net:
+        stim = nengo.Node(stim_fn, size_out=d)
+        b = nengo.Node(size_in=d)
+        nengo.Connection(stim, b, synapse=synapse)
+        p_conn = nengo.Probe(b)
+        p_probe = nengo.Probe(stim, synapse=synapse)
+    sim = _run(net, dt, steps)
+    A, B, C, D = synapse._get_ss(dt)
+    X = np.zeros((A.shape[0], d))
+    step = synapse.make_step((d,), (d,), dt, rng=None, state={"X": X})
+    return {
+        "conn": _floats(sim.data[p_conn]),
+        "probe": _floats(sim.data[p_probe]),
+        "step": type(step).__name__,
+        "A": _floats(np.atleast_2d(A)),
+        "B": _floats(np.ravel(B)),
+        "C": _floats(np.ravel(C)),
+        "D": _floats(np.ravel(D)),
+    }
+
+
 _FUNCTIONS = {
     "identity": lambda x: x,
     "square": lambda x: x**2,
@@ -409,6 +462,7 @@ COMMANDS = {
     "decoders": cmd_decoders,
     "betaincinv": cmd_betaincinv,
     "delay_table": cmd_delay_table,
+    "synapse": cmd_synapse,
     "channel_rmse": cmd_channel_rmse,
 }
 
