@@ -15,6 +15,18 @@ pub fn lif_rate(j: f64, tau_rc: f64, tau_ref: f64) -> f64 {
     }
 }
 
+/// The LIF rate scaled by `amplitude` exactly as Nengo's `LIFRate.step` computes it:
+/// `amplitude / (τ_ref + τ_rc·log1p(1/(J−1)))` for J > 1, else 0 (a division by the period, not
+/// a product with [`lif_rate`], which can differ by an ulp when amplitude ≠ 1).
+#[inline]
+pub fn lif_rate_scaled(j: f64, tau_rc: f64, tau_ref: f64, amplitude: f64) -> f64 {
+    if j > 1.0 {
+        amplitude / (tau_ref + tau_rc * (1.0 / (j - 1.0)).ln_1p())
+    } else {
+        0.0
+    }
+}
+
 /// The LIF family's parameter ranges (shared by [`Lif`](crate::Lif), [`LifRate`](crate::LifRate) and other LIF variants):
 /// τ_rc finite > 0 s, τ_ref finite >= 0 s, amplitude finite > 0.
 pub fn check_lif_parameters(
@@ -74,7 +86,7 @@ impl NeuronType for LifRate {
         self.amplitude
     }
     fn rate(&self, j: f64) -> f64 {
-        self.amplitude * lif_rate(j, self.tau_rc, self.tau_ref)
+        lif_rate_scaled(j, self.tau_rc, self.tau_ref, self.amplitude)
     }
     fn max_rate_limit_hz(&self) -> Option<f64> {
         Some(1.0 / self.tau_ref)

@@ -10,7 +10,9 @@ mod params;
 mod relu;
 mod state;
 
-pub use lif_rate::{check_lif_parameters, lif_gain_bias, lif_max_rate_intercept, lif_rate};
+pub use lif_rate::{
+    check_lif_parameters, lif_gain_bias, lif_max_rate_intercept, lif_rate, lif_rate_scaled,
+};
 pub use neuron_type::{bits_key, encode, transpose_encoders, NeuronType};
 pub use params::{Lif, LifRate, NeuronParams, RectifiedLinear, SpikingRectifiedLinear};
 pub use relu::{relu_gain_bias, relu_max_rate_intercept};

@@ -9,7 +9,7 @@ mod tests;
 
 use crate::cpu::CpuFeatures;
 use crate::neurons::lif_rate::{
-    check_lif_parameters, lif_gain_bias, lif_max_rate_intercept, lif_rate,
+    check_lif_parameters, lif_gain_bias, lif_max_rate_intercept, lif_rate_scaled,
 };
 use crate::neurons::neuron_type::{bits_key, encode, NeuronType};
 use crate::neurons::params::{Lif, NeuronParams};
@@ -75,7 +75,7 @@ impl NeuronType for Lif {
         self.amplitude
     }
     fn rate(&self, j: f64) -> f64 {
-        self.amplitude * lif_rate(j, self.tau_rc, self.tau_ref)
+        lif_rate_scaled(j, self.tau_rc, self.tau_ref, self.amplitude)
     }
     fn max_rate_limit_hz(&self) -> Option<f64> {
         Some(1.0 / self.tau_ref)
@@ -104,7 +104,7 @@ impl NeuronType for Lif {
     }
     fn rates_in_place(&self, j: &mut [f64]) {
         for x in j.iter_mut() {
-            *x = self.amplitude * lif_rate(*x, self.tau_rc, self.tau_ref);
+            *x = lif_rate_scaled(*x, self.tau_rc, self.tau_ref, self.amplitude);
         }
     }
     fn step_encoded(

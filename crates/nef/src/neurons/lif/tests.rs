@@ -4,6 +4,7 @@
 use super::step::*;
 use super::*;
 use crate::cpu::CpuFeatures;
+use crate::neurons::lif_rate;
 
 /// The verified single-neuron trace of docs/semantics.md §1 (v = 0.22944 after step 1, J = 0 at
 /// step 2, J = 10 from step 3): 0.21825, 0.69531, spike (t_spike 0.666 ms), 0, 0.16567, 0.6453,
