@@ -38,8 +38,8 @@ pub use dists::Dist;
 pub use error::{BackendError, BuildError, SimError};
 pub use network::*;
 pub use neurons::{
-    Lif, LifRate, NeuronParams, NeuronState, NeuronType, RectifiedLinear, SpikingRectifiedLinear,
-    StateLayout, StepOutput,
+    Lif, LifRate, NeuronParams, NeuronState, NeuronType, RectifiedLinear, Sigmoid,
+    SpikingRectifiedLinear, StateLayout, StepOutput, Tanh,
 };
 pub use sim::{
     cpu_backend, Backend, BackendFactory, BackendReport, EnergyReport, ProbeData, SimCounters,

@@ -1,6 +1,7 @@
-//! The neuron models' parameters as plain data: Nengo's `LIF` and `LIFRate` (each model *is* its
-//! parameters; their behaviour is in `lif/` and `lif_rate.rs`) and [`NeuronParams`], the
-//! enumeration backends and exporters dispatch on.
+//! The neuron models' parameters as plain data: Nengo's `LIF`, `LIFRate`, `RectifiedLinear`,
+//! `SpikingRectifiedLinear`, `Sigmoid` and `Tanh` (each model *is* its parameters; their
+//! behaviour is in `lif/`, `lif_rate.rs`, `relu.rs` and `saturating.rs`) and [`NeuronParams`],
+//! the enumeration backends and exporters dispatch on.
 
 /// A neuron model's parameters as data, so that backends and exporters dispatch on the model
 /// without parsing its display name. Models defined outside `nef` report [`NeuronParams::Custom`]
@@ -17,6 +18,10 @@ pub enum NeuronParams {
     RectifiedLinear(RectifiedLinear),
     /// Nengo's `SpikingRectifiedLinear`.
     SpikingRectifiedLinear(SpikingRectifiedLinear),
+    /// Nengo's `Sigmoid` (a rate model).
+    Sigmoid(Sigmoid),
+    /// Nengo's `Tanh` (a rate model).
+    Tanh(Tanh),
     /// A model `nef` does not know.
     Custom,
 }
@@ -91,5 +96,32 @@ pub struct SpikingRectifiedLinear {
 impl Default for SpikingRectifiedLinear {
     fn default() -> Self {
         SpikingRectifiedLinear { amplitude: 1.0 }
+    }
+}
+
+/// Nengo's `Sigmoid`: a rate neuron, rate = (1/τ_ref) / (1 + e^(−J)) Hz, always positive; its
+/// intercept is the input where the rate is half its maximum 1/τ_ref.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sigmoid {
+    /// Refractory period τ_ref in seconds: the rate tends to 1/τ_ref for large J.
+    pub tau_ref: f64,
+}
+
+impl Default for Sigmoid {
+    fn default() -> Self {
+        Sigmoid { tau_ref: 0.0025 }
+    }
+}
+
+/// Nengo's `Tanh`: a rate neuron, rate = (1/τ_ref) · tanh(J) Hz (negative for J < 0).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tanh {
+    /// Refractory period τ_ref in seconds: the rate tends to ±1/τ_ref for large |J|.
+    pub tau_ref: f64,
+}
+
+impl Default for Tanh {
+    fn default() -> Self {
+        Tanh { tau_ref: 0.0025 }
     }
 }
