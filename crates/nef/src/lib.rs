@@ -38,8 +38,8 @@ pub use dists::Dist;
 pub use error::{BackendError, BuildError, SimError};
 pub use network::*;
 pub use neurons::{
-    Lif, LifRate, NeuronParams, NeuronState, NeuronType, RectifiedLinear, Sigmoid,
-    SpikingRectifiedLinear, StateLayout, StepOutput, Tanh,
+    Lif, LifRate, NeuronParams, NeuronState, NeuronType, RateBase, RectifiedLinear, RegularSpiking,
+    Sigmoid, SpikingRectifiedLinear, StateLayout, StepOutput, Tanh,
 };
 pub use sim::{
     cpu_backend, Backend, BackendFactory, BackendReport, EnergyReport, ProbeData, SimCounters,

@@ -480,3 +480,61 @@ fn targets_eval_points_and_given_decoders() {
         .expect("an error");
     assert!(e.to_string().contains("reg"), "{e}");
 }
+
+/// RegularSpiking of Tanh fires negative spikes where the rate is negative: the spike probe
+/// reads −amplitude/dt for them, a connection from the neurons carries them, the counters count
+/// them, and the voltage probe shows the integrator (voltage += rate·dt, minus whole spikes).
+#[test]
+fn regular_spiking_tanh_fires_negative_spikes() {
+    let (amplitude, dt) = (0.5, 0.001);
+    let model = RegularSpiking::new(Tanh::default()).with_amplitude(amplitude);
+    let mut net = Network::new();
+    // neuron 0: J = −2 (rate −385.6 Hz), neuron 1: J = 1.5 (+362.1 Hz), neuron 2: J = 0
+    let e = net.add_ensemble(
+        Ensemble::new(3, 1)
+            .neuron_type(NeuronModel::neural(model))
+            .gain_bias(vec![1.0; 3], vec![-2.0, 1.5, 0.0])
+            .initial_voltage(Dist::Choice(vec![0.5])),
+    );
+    let sink = net.add_node(Node::passthrough(1));
+    net.connect(
+        e.neurons().slice(0..1),
+        sink,
+        Connection::new().synapse(Synapse::None),
+    );
+    let ps = net.probe(Probe::new(e.neurons(), ProbeAttr::Spikes));
+    let pv = net.probe(Probe::new(e.neurons(), ProbeAttr::Voltage));
+    let pn = net.probe(Probe::decoded(sink));
+    let mut sim = Simulator::with_options(&net, dt, 0, opts(1)).unwrap();
+    let steps = 1000;
+    sim.run_steps(steps).unwrap();
+    let (s, v, n) = (sim.data(ps), sim.data(pv), sim.data(pn));
+    let h = amplitude / dt;
+    let count = |i: usize, sign: f64| (0..s.rows()).filter(|&k| s.row(k)[i] == sign * h).count();
+    let rate = |j: f64| Tanh::default().rate(j);
+    // the counts of a regular train: ⌊0.5 + 1000 steps · rate·dt⌋ in magnitude, ±1 for rounding
+    let want_neg = (0.5 - steps as f64 * dt * rate(-2.0)).floor() as usize;
+    let want_pos = (0.5 + steps as f64 * dt * rate(1.5)).floor() as usize;
+    assert!(
+        count(0, -1.0).abs_diff(want_neg) <= 1,
+        "{} vs {want_neg}",
+        count(0, -1.0)
+    );
+    assert!(
+        count(1, 1.0).abs_diff(want_pos) <= 1,
+        "{} vs {want_pos}",
+        count(1, 1.0)
+    );
+    assert_eq!(
+        count(0, 1.0) + count(1, -1.0) + count(2, 1.0) + count(2, -1.0),
+        0
+    );
+    for k in 0..s.rows() {
+        assert!((0.0..1.0).contains(&v.row(k)[0]), "voltage stays in [0, 1)");
+        // the node sees neuron 0's output in the same step (synapse None)
+        assert_eq!(n.row(k)[0], s.row(k)[0], "step {k}");
+    }
+    assert_eq!(v.row(0)[2], 0.5, "J = 0: the voltage holds");
+    let total = (count(0, -1.0) + count(1, 1.0)) as u64;
+    assert_eq!(sim.counters().spikes, total);
+}

@@ -236,3 +236,69 @@ fn probe_attribute_must_exist() {
     let e = build_err(&net).to_string();
     assert!(e.contains("attribute"), "{e}");
 }
+
+#[test]
+fn invalid_sigmoid_tanh_and_regular_spiking_are_named() {
+    let with = |t: NeuronModel| Ensemble::new(10, 1).neuron_type(t);
+    let cases: Vec<(Ensemble, &str)> = vec![
+        (
+            with(NeuronModel::neural(Sigmoid { tau_ref: 0.0 })),
+            "Sigmoid(tau_ref=0): tau_ref = 0 is invalid (allowed: finite, > 0 s)",
+        ),
+        (
+            with(NeuronModel::neural(Tanh { tau_ref: f64::NAN })),
+            "tau_ref = NaN",
+        ),
+        // the max-rate limit 1/tau_ref (400 Hz at the default 2.5 ms)
+        (
+            with(NeuronModel::neural(Tanh::default())).max_rates(Dist::uniform(300.0, 450.0)),
+            "1/tau_ref = 400 Hz",
+        ),
+        // Sigmoid's gain is positive only above half its ceiling (200 Hz here)
+        (
+            with(NeuronModel::neural(Sigmoid::default())).max_rates(Dist::uniform(100.0, 150.0)),
+            "values giving a finite gain > 0",
+        ),
+        (
+            with(NeuronModel::neural(
+                RegularSpiking::new(Sigmoid::default()).with_amplitude(-1.0),
+            )),
+            "amplitude = -1 is invalid (allowed: finite, > 0)",
+        ),
+        (
+            with(NeuronModel::neural(RegularSpiking::new(Tanh {
+                tau_ref: -0.002,
+            }))),
+            "base.tau_ref = -0.002 is invalid (allowed: finite, > 0 s)",
+        ),
+        (
+            with(NeuronModel::neural(RegularSpiking::new(LifRate {
+                tau_rc: 0.0,
+                ..LifRate::default()
+            }))),
+            "base.tau_rc = 0",
+        ),
+    ];
+    for (e, needle) in cases {
+        let msg = build_err(&one(e)).to_string();
+        assert!(
+            msg.contains("ensemble \"bad\"") && msg.contains(needle),
+            "{msg:?} lacks {needle:?}"
+        );
+    }
+    // a spiking model is no RegularSpiking base: named, with what is allowed
+    let e = RateBase::try_from(Lif::default().params()).unwrap_err();
+    assert!(
+        e.starts_with("base = LIF(tau_rc=0.02") && e.contains("allowed: a rate model"),
+        "{e}"
+    );
+    let e = RateBase::try_from(RegularSpiking::new(Tanh::default()).params()).unwrap_err();
+    assert!(
+        e.starts_with("base = RegularSpiking(Tanh(tau_ref=0.0025)"),
+        "{e}"
+    );
+    assert_eq!(
+        RateBase::try_from(Sigmoid::default().params()),
+        Ok(RateBase::Sigmoid(Sigmoid::default()))
+    );
+}

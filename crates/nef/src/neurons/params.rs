@@ -1,7 +1,7 @@
 //! The neuron models' parameters as plain data: Nengo's `LIF`, `LIFRate`, `RectifiedLinear`,
-//! `SpikingRectifiedLinear`, `Sigmoid` and `Tanh` (each model *is* its parameters; their
-//! behaviour is in `lif/`, `lif_rate.rs`, `relu.rs` and `saturating.rs`) and [`NeuronParams`],
-//! the enumeration backends and exporters dispatch on.
+//! `SpikingRectifiedLinear`, `Sigmoid`, `Tanh` and `RegularSpiking` (each model *is* its
+//! parameters; their behaviour is in `lif/`, `lif_rate.rs`, `relu.rs`, `saturating.rs` and
+//! `regular.rs`) and [`NeuronParams`], the enumeration backends and exporters dispatch on.
 
 /// A neuron model's parameters as data, so that backends and exporters dispatch on the model
 /// without parsing its display name. Models defined outside `nef` report [`NeuronParams::Custom`]
@@ -22,6 +22,8 @@ pub enum NeuronParams {
     Sigmoid(Sigmoid),
     /// Nengo's `Tanh` (a rate model).
     Tanh(Tanh),
+    /// Nengo's `RegularSpiking`: a rate model turned into a spiking one.
+    RegularSpiking(RegularSpiking),
     /// A model `nef` does not know.
     Custom,
 }
@@ -123,5 +125,71 @@ pub struct Tanh {
 impl Default for Tanh {
     fn default() -> Self {
         Tanh { tau_ref: 0.0025 }
+    }
+}
+
+/// The rate model that a [`RegularSpiking`] neuron spikes at: one of `nef`'s rate models (a
+/// spiking model cannot be one; [`RateBase::try_from`] a [`NeuronParams`] says which it got).
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum RateBase {
+    /// [`LifRate`].
+    LifRate(LifRate),
+    /// [`RectifiedLinear`].
+    RectifiedLinear(RectifiedLinear),
+    /// [`Sigmoid`].
+    Sigmoid(Sigmoid),
+    /// [`Tanh`] (its negative rates give negative spikes).
+    Tanh(Tanh),
+}
+
+impl From<LifRate> for RateBase {
+    fn from(t: LifRate) -> Self {
+        RateBase::LifRate(t)
+    }
+}
+
+impl From<RectifiedLinear> for RateBase {
+    fn from(t: RectifiedLinear) -> Self {
+        RateBase::RectifiedLinear(t)
+    }
+}
+
+impl From<Sigmoid> for RateBase {
+    fn from(t: Sigmoid) -> Self {
+        RateBase::Sigmoid(t)
+    }
+}
+
+impl From<Tanh> for RateBase {
+    fn from(t: Tanh) -> Self {
+        RateBase::Tanh(t)
+    }
+}
+
+/// Nengo's `RegularSpiking(base_type, amplitude)`: each neuron integrates its base model's rate
+/// into a voltage (`voltage += rate·dt`) and emits ⌊voltage⌋ spikes of height amplitude/dt,
+/// keeping the remainder, so its spikes are evenly spaced at the base rate (several in one step
+/// where rate·dt > 1; negative spikes where the rate is negative, as with a [`Tanh`] base). Its
+/// rate curve, gain/bias map and max-rate limit are the base model's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RegularSpiking {
+    /// The rate model whose rate the neuron spikes at.
+    pub base: RateBase,
+    /// Spike amplitude (a spike has height amplitude/dt); the base's rate is not scaled by it.
+    pub amplitude: f64,
+}
+
+impl RegularSpiking {
+    /// Regular spiking at the rate of `base`, amplitude 1 (Nengo's default).
+    pub fn new(base: impl Into<RateBase>) -> RegularSpiking {
+        RegularSpiking {
+            base: base.into(),
+            amplitude: 1.0,
+        }
+    }
+    /// The same with spike amplitude `amplitude`.
+    pub fn with_amplitude(self, amplitude: f64) -> RegularSpiking {
+        RegularSpiking { amplitude, ..self }
     }
 }

@@ -99,6 +99,11 @@ pub struct StepOutput {
     /// Indices of the neurons that spiked, ascending (an index may repeat for multi-spike models).
     /// Each entry stands for one spike of height `amplitude / dt`.
     pub spiked: Vec<u32>,
+    /// Indices of the neurons that emitted a negative spike, ascending and repeating like
+    /// [`StepOutput::spiked`]; each entry stands for one spike of height `−amplitude / dt`. Only
+    /// models whose rate can be negative fill it ([`RegularSpiking`](crate::RegularSpiking) of
+    /// [`Tanh`](crate::Tanh)); empty for all others.
+    pub spiked_negative: Vec<u32>,
     /// Rates in Hz for non-spiking models (empty for spiking ones).
     pub rates: Vec<f64>,
 }

@@ -67,7 +67,8 @@ pub(crate) fn merge_decoders(n: usize, parts: &[(usize, &[f64])]) -> MergedDecod
     }
 }
 
-/// Sums the decoder rows of the spiking neurons (or weights · rates), times the spike height.
+/// Sums the decoder rows of the spiking neurons, minus those of the negative spikes, times the
+/// spike height (or weights · rates).
 #[inline]
 pub(crate) fn decode(
     weights: &[f64],
@@ -96,6 +97,13 @@ pub(crate) fn decode(
     }
     #[cfg(not(target_arch = "x86_64"))]
     sum_rows_any(weights, width, &out.spiked, value);
+    // negative spikes (a model with negative rates): minus their rows
+    for &i in &out.spiked_negative {
+        let row = &weights[i as usize * width..(i as usize + 1) * width];
+        for (v, w) in value.iter_mut().zip(row) {
+            *v -= w;
+        }
+    }
     for v in value.iter_mut() {
         *v *= height;
     }
@@ -191,6 +199,12 @@ pub(crate) fn neuron_vector(
         let i = i as usize;
         if range.contains(&i) {
             dst[i - range.start] += height;
+        }
+    }
+    for &i in &out.spiked_negative {
+        let i = i as usize;
+        if range.contains(&i) {
+            dst[i - range.start] -= height;
         }
     }
 }

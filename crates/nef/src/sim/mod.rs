@@ -126,9 +126,15 @@ impl Simulator {
             },
         )
     }
-    /// Indices of the neurons of ensemble `e` that spiked in the last step.
+    /// Indices of the neurons of ensemble `e` that spiked in the last step (positive spikes;
+    /// see [`Simulator::spiked_negative`]).
     pub fn spiked(&self, e: crate::network::EnsembleId) -> &[u32] {
         &self.ens[e.0].out.spiked
+    }
+    /// Indices of the neurons of ensemble `e` that emitted a negative spike in the last step
+    /// (only models with negative rates do: [`crate::RegularSpiking`] of [`crate::Tanh`]).
+    pub fn spiked_negative(&self, e: crate::network::EnsembleId) -> &[u32] {
+        &self.ens[e.0].out.spiked_negative
     }
     /// Output of node `n` in the last step.
     pub fn node_output(&self, n: NodeId) -> &[f64] {

@@ -47,7 +47,7 @@ pub struct SimCounters {
     pub steps: u64,
     /// Neuron updates (neurons × steps).
     pub neuron_updates: u64,
-    /// Spikes emitted.
+    /// Spikes emitted (negative ones included).
     pub spikes: u64,
     /// Decoder-row additions (spikes × outgoing decoded values).
     pub synaptic_events: u64,

@@ -286,7 +286,7 @@ impl Simulator {
         self.counters.steps += 1;
         for (i, (e, st)) in model.ensembles.iter().zip(&self.ens).enumerate() {
             self.counters.neuron_updates += e.n_neurons as u64;
-            let s = st.out.spiked.len() as u64;
+            let s = (st.out.spiked.len() + st.out.spiked_negative.len()) as u64;
             self.counters.spikes += s;
             self.counters.synaptic_events += s * self.fanout[i];
         }
