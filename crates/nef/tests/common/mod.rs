@@ -20,16 +20,20 @@ pub fn opts(threads: usize) -> SimOptions {
 
 /// The channel network of the parity notes: stim sin(2πt) → a → b (function f) → probe (10 ms).
 pub fn channel(n: usize, square: bool, direct: bool) -> (Network, ProbeId) {
+    channel_with(n, square, direct.then_some(NeuronModel::Direct))
+}
+
+/// [`channel`] with both ensembles of neuron model `neuron` (`None`: the ensemble default, LIF).
+pub fn channel_with(n: usize, square: bool, neuron: Option<NeuronModel>) -> (Network, ProbeId) {
     let mut net = Network::new();
     let stim = net.add_node(Node::time(1, |t| {
         vec![(2.0 * std::f64::consts::PI * t).sin()]
     }));
     let mk = |label: &str| {
         let e = Ensemble::new(n, 1).label(label);
-        if direct {
-            e.neuron_type(NeuronModel::Direct)
-        } else {
-            e
+        match &neuron {
+            Some(m) => e.neuron_type(m.clone()),
+            None => e,
         }
     };
     let a = net.add_ensemble(mk("a"));
@@ -47,13 +51,25 @@ pub fn channel(n: usize, square: bool, direct: bool) -> (Network, ProbeId) {
 
 /// RMSE of the spiking channel against the Direct-mode channel over t ≥ t_skip.
 pub fn channel_rmse(n: usize, square: bool, seed: u64, seconds: f64, t_skip: f64) -> f64 {
-    let run = |direct: bool| {
-        let (net, p) = channel(n, square, direct);
+    channel_rmse_with(n, square, None, seed, seconds, t_skip)
+}
+
+/// [`channel_rmse`] with both ensembles of neuron model `neuron` (`None`: LIF).
+pub fn channel_rmse_with(
+    n: usize,
+    square: bool,
+    neuron: Option<NeuronModel>,
+    seed: u64,
+    seconds: f64,
+    t_skip: f64,
+) -> f64 {
+    let run = |neuron: Option<NeuronModel>| {
+        let (net, p) = channel_with(n, square, neuron);
         let mut sim = Simulator::with_options(&net, 0.001, seed, opts(1)).unwrap();
         sim.run(seconds).unwrap();
         sim.data(p).clone()
     };
-    let (s, d) = (run(false), run(true));
+    let (s, d) = (run(neuron), run(Some(NeuronModel::Direct)));
     let mut acc = 0.0;
     let mut k = 0;
     for i in 0..s.rows() {

@@ -6,7 +6,8 @@ to stdout. Nothing else is written to stdout (anything printed while computing i
 stderr). On bad input or any failure: a message on stderr and exit status 1.
 
 Commands (see README.md next to this file): gain_bias, max_rates_intercepts, lif_rates,
-lif_trace, decoders, betaincinv, delay_table, channel_rmse.
+lif_trace, relu, spiking_relu_trace, neuron_curves, regular_spiking_trace, decoders, betaincinv,
+delay_table, channel_rmse.
 
 Units: times in s, rates in Hz, currents dimensionless (threshold 1).
 """
@@ -224,6 +225,94 @@ def cmd_spiking_relu_trace(args):
     return {"voltage": vs, "spikes": counts}
 
 
+_RATE_TYPES = {
+    "LIFRate": (nengo.LIFRate, ("tau_rc", "tau_ref", "amplitude")),
+    "RectifiedLinear": (nengo.RectifiedLinear, ("amplitude",)),
+    "Sigmoid": (nengo.Sigmoid, ("tau_ref",)),
+    "Tanh": (nengo.Tanh, ("tau_ref",)),
+}
+_SPIKING_TYPES = {
+    "LIF": (nengo.LIF, ("tau_rc", "tau_ref", "min_voltage", "amplitude")),
+    "SpikingRectifiedLinear": (nengo.SpikingRectifiedLinear, ("amplitude",)),
+}
+
+
+def _neuron_type(spec, key="neuron_type", rate_only=False):
+    """A Nengo neuron type from `{"type": name, <parameters>}`; `RegularSpiking` takes
+    `base` (a rate type's spec) and `amplitude`. Parameters left out take Nengo's defaults."""
+    if not isinstance(spec, dict) or not isinstance(spec.get("type"), str):
+        raise InputError(f"key '{key}' must be an object with a string 'type'")
+    name = spec["type"]
+    if name == "RegularSpiking" and not rate_only:
+        allowed = {"type", "base", "amplitude"}
+        extra = sorted(set(spec) - allowed)
+        if extra:
+            raise InputError(f"key '{key}' has unknown keys {extra} (allowed: {sorted(allowed)})")
+        base = _neuron_type(_get(spec, "base"), key=f"{key}.base", rate_only=True)
+        kw = {}
+        if "amplitude" in spec:
+            kw["amplitude"] = _number(spec, "amplitude", low=0.0, low_open=True)
+        return nengo.RegularSpiking(base, **kw)
+    table = dict(_RATE_TYPES) if rate_only else {**_RATE_TYPES, **_SPIKING_TYPES}
+    if name not in table:
+        allowed = sorted(table) + ([] if rate_only else ["RegularSpiking"])
+        raise InputError(f"key '{key}'.type = {name!r} must be one of {allowed}")
+    cls, params = table[name]
+    extra = sorted(set(spec) - {"type", *params})
+    if extra:
+        raise InputError(f"key '{key}' has unknown keys {extra} (allowed for {name}: {list(params)})")
+    kw = {p: _number(spec, p) for p in params if p in spec}
+    try:
+        return cls(**kw)
+    except Exception as e:  # Nengo's own parameter checks (e.g. tau_ref > 0)
+        raise InputError(f"key '{key}': {name}({kw}) is invalid: {e}")
+
+
+def cmd_neuron_curves(args):
+    """Any neuron type: gain and bias, their inverse, and rates(j, gain=1, bias=0)."""
+    nt = _neuron_type(_get(args, "neuron_type"))
+    max_rates = _array(args, "max_rates", 1)
+    intercepts = _array(args, "intercepts", 1)
+    _same_len("max_rates", max_rates, "intercepts", intercepts)
+    if np.any(intercepts >= 1):
+        i = int(np.argmax(intercepts >= 1))
+        raise InputError(f"key 'intercepts'[{i}] = {float(intercepts[i])!r} must be < 1")
+    j = _array(args, "j", 1)
+    gain, bias = nt.gain_bias(max_rates, intercepts)
+    m, c = nt.max_rates_intercepts(gain, bias)
+    rates = nt.rates(j, 1.0, 0.0)
+    return {
+        "gain": _floats(gain),
+        "bias": _floats(bias),
+        "max_rates": _floats(m),
+        "intercepts": _floats(c),
+        "rates": _floats(np.asarray(rates).reshape(-1)),
+    }
+
+
+def cmd_regular_spiking_trace(args):
+    """RegularSpiking over given currents, as Nengo's builder runs it (two SimNeurons operators:
+    the base type's step J -> rate_out, then RegularSpiking.step rate_out -> output, voltage):
+    voltages and spike counts (negative for negative spikes) after each step."""
+    nt = _neuron_type(_get(args, "neuron_type"))
+    if not isinstance(nt, nengo.RegularSpiking):
+        raise InputError("key 'neuron_type'.type must be 'RegularSpiking'")
+    dt = _number(args, "dt", low=0.0, low_open=True)
+    v0 = _array(args, "v0", 1)
+    n = v0.shape[0]
+    currents = _array(args, "currents", 2, shape=(None, n))
+    voltage = v0.copy()
+    rate_out = np.zeros(n, dtype=np.float64)
+    output = np.zeros(n, dtype=np.float64)
+    vs, counts = [], []
+    for step_j in currents:
+        nt.base_type.step(dt, np.array(step_j, dtype=np.float64), rate_out)
+        nt.step(dt, rate_out, output, voltage)
+        vs.append(voltage.tolist())
+        counts.append([int(round(o * dt / nt.amplitude)) for o in output])
+    return {"voltage": vs, "spikes": counts}
+
+
 def cmd_decoders(args):
     reg = _number(args, "reg", low=0.0)
     A = _array(args, "activities", 2)
@@ -349,8 +438,13 @@ _FUNCTIONS = {
 }
 
 
-def _channel_net(n_neurons, function, seed, direct):
-    kw = {"neuron_type": nengo.Direct()} if direct else {}
+def _channel_net(n_neurons, function, seed, direct, neuron_type=None):
+    if direct:
+        kw = {"neuron_type": nengo.Direct()}
+    elif neuron_type is not None:
+        kw = {"neuron_type": neuron_type}
+    else:
+        kw = {}
     with nengo.Network(seed=seed) as net:
         stim = nengo.Node(lambda t: np.sin(2 * np.pi * t))
         a = nengo.Ensemble(n_neurons, 1, **kw)
@@ -378,6 +472,7 @@ def cmd_channel_rmse(args):
     dt = _number(args, "dt", low=0.0, low_open=True, high=0.1)
     seconds = _number(args, "seconds", low=0.0, low_open=True, high=1000.0)
     t_skip = _number(args, "t_skip", low=0.0)
+    neuron_type = _neuron_type(args["neuron_type"]) if "neuron_type" in args else None
     steps = int(round(seconds / dt))
     if steps < 1:
         raise InputError(f"key 'seconds' = {seconds!r} is shorter than one step (dt = {dt!r})")
@@ -391,7 +486,7 @@ def cmd_channel_rmse(args):
     for seed in seeds:
         out = []
         for direct in (False, True):
-            net, p = _channel_net(n_neurons, function, seed, direct)
+            net, p = _channel_net(n_neurons, function, seed, direct, neuron_type)
             sim = _run(net, dt, steps)
             out.append((sim.trange(), sim.data[p][:, 0]))
         (t, spiking), (_, ideal) = out
@@ -410,6 +505,8 @@ COMMANDS = {
     "lif_trace": cmd_lif_trace,
     "relu": cmd_relu,
     "spiking_relu_trace": cmd_spiking_relu_trace,
+    "neuron_curves": cmd_neuron_curves,
+    "regular_spiking_trace": cmd_regular_spiking_trace,
     "decoders": cmd_decoders,
     "betaincinv": cmd_betaincinv,
     "delay_table": cmd_delay_table,
