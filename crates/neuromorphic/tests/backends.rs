@@ -245,6 +245,40 @@ fn bad_inputs_are_typed_errors() {
     assert!(e.to_string().contains("io_period_s"), "{e}");
 }
 
+/// The chip models run LIF only: Nengo's rate and RegularSpiking types are refused by both,
+/// naming the ensemble and the type, while the CPU backend runs them.
+#[test]
+fn chip_models_refuse_the_non_lif_types() {
+    let models = [
+        NeuronModel::neural(Sigmoid::default()),
+        NeuronModel::neural(Tanh::default()),
+        NeuronModel::neural(RegularSpiking::new(LifRate::default())),
+        NeuronModel::neural(RegularSpiking::new(Tanh::default())),
+        NeuronModel::neural(SpikingRectifiedLinear::default()),
+    ];
+    for model in models {
+        let NeuronModel::Neural(t) = &model else {
+            unreachable!()
+        };
+        let name = t.name();
+        let mut net = Network::new();
+        net.add_ensemble(Ensemble::new(10, 1).label("x").neuron_type(model.clone()));
+        for (backend, factory) in factories() {
+            match factory(&net, 0.001, 0) {
+                Ok(_) => assert_eq!(backend, "cpu", "{backend} accepted {name}"),
+                Err(e) => {
+                    let msg = e.to_string();
+                    assert_ne!(backend, "cpu", "{msg}");
+                    assert!(
+                        msg.contains("ensemble \"x\"") && msg.contains(&name),
+                        "{backend}: {msg}"
+                    );
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn spinnaker_host_io_every_10_ms() {
     // External input → chip and chip → host node: values cross every transmission period
