@@ -105,11 +105,27 @@ def _neuron(nt, ens):
         return {"type": "RectifiedLinear", "amplitude": float(nt.amplitude)}
     if t is nengo.SpikingRectifiedLinear:
         return {"type": "SpikingRectifiedLinear", "amplitude": float(nt.amplitude)}
+    if t is nengo.Sigmoid:
+        return {"type": "Sigmoid", "tau_ref": float(nt.tau_ref)}
+    if t is nengo.Tanh:
+        return {"type": "Tanh", "tau_ref": float(nt.tau_ref)}
+    # RegularSpiking, or a subclass that only changes its constructor (as Nengo's tests'
+    # SpikingTanh does): the same step and state
+    if (
+        isinstance(nt, nengo.RegularSpiking)
+        and type(nt).step is nengo.RegularSpiking.step
+        and type(nt).make_state is nengo.RegularSpiking.make_state
+    ):
+        base = _neuron(nt.base_type, ens)
+        if base["type"] not in ("LIFRate", "RectifiedLinear", "Sigmoid", "Tanh"):
+            raise UnsupportedError(ens, "neuron_type.base_type", nt.base_type, "a rate type")
+        return {"type": "RegularSpiking", "amplitude": float(nt.amplitude), "base": base}
     raise UnsupportedError(
         ens,
         "neuron_type",
         nt,
-        "supported: LIF, LIFRate, RectifiedLinear, SpikingRectifiedLinear, Direct",
+        "supported: LIF, LIFRate, RectifiedLinear, SpikingRectifiedLinear, Sigmoid, Tanh, "
+        "RegularSpiking (of LIFRate, RectifiedLinear, Sigmoid, Tanh), Direct",
     )
 
 

@@ -86,7 +86,12 @@ fn synapse(obj: Option<Bound<'_, PyAny>>) -> PyResult<Synapse> {
     let kind: String = t.get_item(0)?.extract()?;
     Ok(match kind.as_str() {
         "lowpass" => Synapse::Lowpass(t.get_item(1)?.extract()?),
-        // ALPHA_LINEAR_PENDING
+        "alpha" => Synapse::Alpha(t.get_item(1)?.extract()?),
+        "linear" => Synapse::LinearFilter {
+            num: f64s(&t.get_item(1)?)?,
+            den: f64s(&t.get_item(2)?)?,
+            analog: t.get_item(3)?.extract()?,
+        },
         k => {
             return Err(PyValueError::new_err(format!(
                 "description: synapse kind {k:?} (allowed: lowpass, alpha, linear)"
@@ -138,10 +143,42 @@ fn neuron_model(d: &Bound<'_, PyDict>) -> PyResult<NeuronModel> {
         "SpikingRectifiedLinear" => NeuronModel::neural(SpikingRectifiedLinear {
             amplitude: f("amplitude")?,
         }),
+        "Sigmoid" => NeuronModel::neural(Sigmoid {
+            tau_ref: f("tau_ref")?,
+        }),
+        "Tanh" => NeuronModel::neural(Tanh {
+            tau_ref: f("tau_ref")?,
+        }),
+        "RegularSpiking" => {
+            let base = get(d, "base")?.cast_into::<PyDict>()?;
+            let base = match neuron_model(&base)? {
+                NeuronModel::Neural(t) => match t.params() {
+                    NeuronParams::LifRate(x) => RateBase::from(x),
+                    NeuronParams::RectifiedLinear(x) => RateBase::from(x),
+                    NeuronParams::Sigmoid(x) => RateBase::from(x),
+                    NeuronParams::Tanh(x) => RateBase::from(x),
+                    _ => {
+                        return Err(PyValueError::new_err(format!(
+                            "description: RegularSpiking base {} (allowed: LIFRate, \
+                             RectifiedLinear, Sigmoid, Tanh)",
+                            t.name()
+                        )))
+                    }
+                },
+                NeuronModel::Direct => {
+                    return Err(PyValueError::new_err(
+                        "description: RegularSpiking base Direct (allowed: a rate type)",
+                    ))
+                }
+            };
+            let mut r = RegularSpiking::new(base);
+            r.amplitude = f("amplitude")?;
+            NeuronModel::neural(r)
+        }
         k => {
             return Err(PyValueError::new_err(format!(
                 "description: neuron type {k:?} (allowed: LIF, LIFRate, RectifiedLinear, \
-                 SpikingRectifiedLinear, Direct)"
+                 SpikingRectifiedLinear, Sigmoid, Tanh, RegularSpiking, Direct)"
             )))
         }
     })

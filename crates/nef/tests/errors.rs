@@ -322,7 +322,7 @@ fn invalid_sigmoid_tanh_and_regular_spiking_are_named() {
         // Sigmoid's gain is positive only above half its ceiling (200 Hz here)
         (
             with(NeuronModel::neural(Sigmoid::default())).max_rates(Dist::uniform(100.0, 150.0)),
-            "values giving a finite gain > 0",
+            "a value giving a finite gain > 0 with max_rates",
         ),
         (
             with(NeuronModel::neural(

@@ -178,16 +178,22 @@ pub(crate) fn build_ensemble(
                     };
                     return Err(invalid(obj, &format!("max_rates[{i}]"), mr, &allowed));
                 }
-                if !(c.is_finite() && c < 1.0) {
-                    return Err(invalid(obj, &format!("intercepts[{i}]"), c, "finite, < 1"));
+                if !c.is_finite() {
+                    return Err(invalid(obj, &format!("intercepts[{i}]"), c, "finite"));
                 }
+                // which intercepts are possible depends on the neuron type (LIF-like: < 1;
+                // Sigmoid: any, given the max rate): the gain says, as in Nengo
                 let (g, b) = neuron.gain_bias(mr, c);
                 if !(g.is_finite() && g > 0.0 && b.is_finite()) {
                     return Err(invalid(
                         obj,
-                        &format!("max_rates[{i}]/intercepts[{i}]"),
-                        format!("{mr} Hz / {c}"),
-                        "values giving a finite gain > 0",
+                        &format!("intercepts[{i}]"),
+                        c,
+                        &format!(
+                            "a value giving a finite gain > 0 with max_rates[{i}] = {mr} Hz (these \
+                             intercepts lead to neurons with negative or non-finite gain; for \
+                             LIF-like neurons intercepts must be < 1)"
+                        ),
                     ));
                 }
                 gain.push(g);
