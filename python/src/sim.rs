@@ -540,7 +540,11 @@ impl NefSimulator {
         // except the check of Direct/node functions at zero input, which takes the GIL itself
         let built: Result<Engine, String> = py.detach(|| match backend {
             "cpu" => Simulator::with_options(&net, dt, seed, opts)
-                .map(|s| Engine::Cpu(Box::new(s)))
+                .map(|mut s| {
+                    // the Python callbacks run on this thread, which has a Python thread state
+                    s.set_functions_on_calling_thread(true);
+                    Engine::Cpu(Box::new(s))
+                })
                 .map_err(|e| e.to_string()),
             "loihi" => {
                 let o = neuromorphic::LoihiOptions {
@@ -634,11 +638,7 @@ impl NefSimulator {
     /// Starts again from the initial state of the same built model (nothing is rebuilt).
     fn reset(&mut self) -> PyResult<()> {
         match &mut self.engine {
-            Engine::Cpu(sim) => {
-                let model = sim.model().clone();
-                **sim = Simulator::from_model(model, self.threads)
-                    .map_err(|e| SimulationFailed::new_err(e.to_string()))?;
-            }
+            Engine::Cpu(sim) => sim.reset(),
             Engine::Chip { sim, .. } => sim.reset(),
         }
         self.n_steps = 0;

@@ -567,3 +567,33 @@ fn regular_spiking_tanh_fires_negative_spikes() {
     let total = (count(0, -1.0) + count(1, 1.0)) as u64;
     assert_eq!(sim.counters().spikes, total);
 }
+
+/// Running the functions of connections from nodes and Direct ensembles on the calling thread
+/// gives the same bits as the default (overlapped with the ensembles' tasks), with threads.
+#[test]
+fn functions_on_calling_thread_same_bits() {
+    let mut net = Network::new();
+    let stim = net.add_node(Node::time(1, |t| vec![(6.0 * t).sin()]));
+    let d = net.add_ensemble(Ensemble::direct(1));
+    net.connect(stim, d, Connection::new());
+    let mut probes = Vec::new();
+    for k in 0..4 {
+        let e = net.add_ensemble(Ensemble::new(100, 1).seed(k));
+        net.connect(
+            d,
+            e,
+            Connection::new().function(1, move |x| vec![x[0] * (k as f64 + 1.0) / 4.0]),
+        );
+        probes.push(net.probe(Probe::decoded(e).synapse(Synapse::Lowpass(0.01))));
+    }
+    let run = |on: bool| {
+        let mut sim = Simulator::with_options(&net, 0.001, 3, opts(2)).unwrap();
+        sim.set_functions_on_calling_thread(on);
+        sim.run_steps(300).unwrap();
+        probes
+            .iter()
+            .map(|&p| sim.data(p).data.clone())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(run(false), run(true));
+}

@@ -118,6 +118,7 @@ impl Simulator {
             serial_updates,
             counters: SimCounters::default(),
             fanout,
+            functions_on_calling_thread: false,
             n_steps: 0,
             team,
             model,

@@ -145,6 +145,16 @@ impl Simulator {
         &self.node_out[n.0]
     }
 
+    /// Runs the functions of connections from nodes and Direct ensembles on the calling thread,
+    /// before each level's parallel loop, instead of as the loop's last item on whichever
+    /// thread gets there first (the default, which overlaps them with the ensembles). The
+    /// results are the same bits; use it when those functions call into a runtime bound to the
+    /// calling thread (the Python backend's callbacks: a Python call from another thread must
+    /// set up a thread state each time).
+    pub fn set_functions_on_calling_thread(&mut self, on: bool) {
+        self.functions_on_calling_thread = on;
+    }
+
     /// Sets the value of an `External` node; it holds until set again.
     pub fn set_input(&mut self, n: NodeId, value: &[f64]) -> Result<(), SimError> {
         let model = &self.model;

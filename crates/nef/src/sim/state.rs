@@ -92,4 +92,7 @@ pub struct Simulator {
     pub(crate) serial_updates: Vec<usize>,
     pub(crate) counters: SimCounters,
     pub(crate) fanout: Vec<u64>,
+    /// Run the functions of connections from nodes and Direct ensembles on the calling thread
+    /// (see [`Simulator::set_functions_on_calling_thread`]).
+    pub(crate) functions_on_calling_thread: bool,
 }

@@ -162,9 +162,15 @@ impl Simulator {
             // during the loop.
             unsafe { task.step_ensemble(i, st) };
         };
-        // odd steps run each thread's ensembles backwards: see `team`
-        self.team
-            .run(ens_ids.len() + 1, self.n_steps % 2 == 1, &run);
+        // odd steps run each thread's ensembles backwards: see `team`. With
+        // `functions_on_calling_thread` the tail item runs here first, on this thread.
+        let items = if self.functions_on_calling_thread {
+            side();
+            ens_ids.len()
+        } else {
+            ens_ids.len() + 1
+        };
+        self.team.run(items, self.n_steps % 2 == 1, &run);
         if let Some(e) = side_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
             return Err(e);
         }
