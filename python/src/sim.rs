@@ -476,7 +476,6 @@ impl Engine {
 #[pyclass(module = "scpg._scpg")]
 pub struct NefSimulator {
     engine: Engine,
-    threads: Option<usize>,
     errors: ErrorSlot,
     n_probes: usize,
     n_steps: u64,
@@ -593,7 +592,6 @@ impl NefSimulator {
         };
         Ok(NefSimulator {
             engine,
-            threads,
             errors,
             n_probes,
             n_steps: 0,

@@ -21,7 +21,8 @@
 //! decoded connections. The filter states are double-buffered (read from `filt`, written to
 //! `filt_next`, swapped at the end of the step), so a task never sees a state of this step.
 //! The filters of connections from nodes and Direct ensembles are updated by one more item of
-//! the loop (the tail item, taken by the first thread that runs out of its own ensembles);
+//! the loop (the tail item, taken by the first thread that runs out of its own ensembles; or, with
+//! [`Simulator::set_functions_on_calling_thread`], by the calling thread before the loop);
 //! nodes, the other sums and updates, and probes run on the calling thread. Each thread owns a
 //! contiguous share of a level's ensembles and runs it forwards on even steps and backwards on
 //! odd ones, so that a step starts on the ensembles whose arrays the last one left in that
