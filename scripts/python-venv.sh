@@ -40,6 +40,7 @@ fi
 
 # The package itself, from this checkout (maturin is the build backend; the build deps are in
 # the venv already, so no isolated build environment is downloaded each time).
-"${py}" -m pip install -q --disable-pip-version-check --no-build-isolation --force-reinstall \
-    --no-deps "${repo_root}/python" >&2
+# (maturin's build hook runs the `maturin` program, so the venv's bin goes first on PATH)
+PATH="${venv}/bin:${PATH}" "${py}" -m pip install -q --disable-pip-version-check \
+    --no-build-isolation --force-reinstall --no-deps "${repo_root}/python" >&2
 echo "${py}"
