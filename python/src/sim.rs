@@ -565,15 +565,15 @@ impl NefSimulator {
                     build: opts.build.clone(),
                     ..Default::default()
                 };
-                let sim = neuromorphic::SpinnakerSim::new(&net, dt, seed, &o)
-                    .map_err(|e| e.to_string())?;
-                // the parameters the board was built from: the same build (a decoder-cache
-                // hit when the cache is on)
-                let model = nef::build(&net, dt, seed, &opts.build).map_err(|e| e.to_string())?;
-                Ok(Engine::Chip {
-                    sim: Box::new(sim),
-                    model: Arc::new(model),
-                })
+                neuromorphic::SpinnakerSim::new(&net, dt, seed, &o)
+                    .map(|s| {
+                        let model = s.model().clone();
+                        Engine::Chip {
+                            sim: Box::new(s),
+                            model,
+                        }
+                    })
+                    .map_err(|e| e.to_string())
             }
             b => Err(format!(
                 "backend {b:?} is not one of \"cpu\", \"loihi\", \"spinnaker\""

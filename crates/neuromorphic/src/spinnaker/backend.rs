@@ -49,11 +49,16 @@ impl ChipSim<SpinnakerBoard> {
             });
         }
         let params = chip_lif_params(net, "spinnaker", "LIF with min_voltage 0, or Direct (host)")?;
-        let model: Model = nef::build(net, dt, seed, &opts.build)?;
+        let model = std::sync::Arc::new(nef::build(net, dt, seed, &opts.build)?);
         let host = host::split(net, dt, seed, SendStyle::Unfiltered, "spinnaker")?;
         let io_steps = (opts.io_period_s / dt).round().max(1.0) as u64;
         let board = build_board(net, &model, &host, &params, io_steps)?;
         Ok(ChipSim::assemble(board, host, net, &model, dt, t0))
+    }
+
+    /// The `nef` model the board was built from (its gains, biases, encoders and decoders).
+    pub fn model(&self) -> &std::sync::Arc<Model> {
+        &self.chip.model
     }
 
     /// Number of host ↔ board transmission periods in steps.

@@ -11,12 +11,13 @@ use crate::fixed::S1615;
 use crate::host::{self, HostPart};
 use nef::builder::{Sink, Source};
 use nef::{Model, Network, NodeOutput, ProbeAttr, Target};
+use std::sync::Arc;
 
 /// The board of `net` built into `model`, with the host part `host`, per-ensemble LIF
 /// parameters and the host I/O period in steps.
 pub(super) fn build_board(
     net: &Network,
-    model: &Model,
+    model: &Arc<Model>,
     host: &HostPart,
     params: &[Option<LifParams>],
     io_steps: u64,
@@ -31,6 +32,7 @@ pub(super) fn build_board(
         probes,
         io_steps,
         n_neurons,
+        model: Arc::clone(model),
     })
 }
 

@@ -126,6 +126,8 @@ pub struct SpinnakerBoard {
     pub(super) io_steps: u64,
     /// Neurons on the board.
     pub(super) n_neurons: usize,
+    /// The `nef` model the board was built from.
+    pub(super) model: std::sync::Arc<nef::Model>,
 }
 
 /// Decodes `ens`'s spikes of the last step with `dec` into `out` (width = `out.len()`).
