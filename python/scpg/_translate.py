@@ -251,12 +251,17 @@ class Translation:
         self.desc["nodes"].append(d)
 
     # ------------------------------------------------------------------ connections
-    def _end(self, obj, conn):
+    def _check_in_network(self, obj, owner):
+        """A BuildError naming `owner` if `obj` (an ensemble, its neurons or a node) is not in
+        the network being built."""
         base = obj.ensemble if isinstance(obj, nengo.ensemble.Neurons) else obj
         if isinstance(base, (nengo.Ensemble, nengo.Node)) and not (
             base in self.ens_index or base in self.node_index
         ):
-            raise BuildError(f"{conn}: {obj} is not part of the network being built")
+            raise BuildError(f"{owner}: {obj} is not part of the network being built")
+
+    def _end(self, obj, conn):
+        self._check_in_network(obj, conn)
         if isinstance(obj, nengo.Ensemble):
             return ("ens", self.ens_index[obj]), obj.size_in
         if isinstance(obj, nengo.ensemble.Neurons):
@@ -381,11 +386,7 @@ class Translation:
     def probe(self, probe):
         # probe.obj is the probed object itself (probe.target may be a sliced view of it)
         target, attr = probe.obj, probe.attr
-        base = target.ensemble if isinstance(target, nengo.ensemble.Neurons) else target
-        if isinstance(base, (nengo.Ensemble, nengo.Node)) and not (
-            base in self.ens_index or base in self.node_index
-        ):
-            raise BuildError(f"{probe}: {target} is not part of the network being built")
+        self._check_in_network(target, probe)
         if isinstance(target, nengo.Ensemble):
             kind, size = ("ens", self.ens_index[target]), target.size_out
             attrs = {"decoded_output": "decoded", "input": "input"}
