@@ -9,7 +9,7 @@ use crate::output::{write_bytes, write_csv, write_npz, FileWrite};
 use crate::scenario::{CpgModel, Scenario};
 use crate::sim::{self, NoProgress, Progress, RunOutcome, StopReason};
 use crate::stream::TimeseriesStream;
-use crate::summary::{self, Summary, SweepEntry};
+use crate::summary::{self, MathsReference, Summary, SweepEntry};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -89,6 +89,43 @@ fn sub_run(
     })
 }
 
+/// The maths model's run for comparisons: the scenario with the maths CPG, no body and no
+/// controller (same seed, drives, initial state).
+fn maths_twin(scn: &Scenario) -> Scenario {
+    let mut maths = scn.clone();
+    maths.cpg.model = CpgModel::Maths;
+    maths.body.enabled = false;
+    maths.control.enabled = false;
+    maths
+}
+
+/// Ψ of `o` against the maths reference over [`Scenario::analysis_from_s`], end]: the mean over
+/// joints of the NRMSE after best alignment and of the high-frequency power fraction.
+fn maths_comparison(o: &RunOutcome, reference: &RunOutcome, t_a: f64) -> MathsReference {
+    let r = o.record.trace.range(t_a, f64::INFINITY);
+    let mut nrmse = Vec::new();
+    let mut hf = Vec::new();
+    for j in 0..o.record.trace.psi_rad.len() {
+        let n_common = r.end.min(reference.record.trace.len());
+        if n_common <= r.start {
+            break;
+        }
+        if let Ok(q) = cpg::metrics::signal_quality(
+            &o.record.trace.psi_rad[j][r.start..n_common],
+            &reference.record.trace.psi_rad[j][r.start..n_common],
+            o.record.dt_s,
+        ) {
+            nrmse.push(q.nrmse);
+            hf.push(q.high_freq_power_fraction);
+        }
+    }
+    let m = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    MathsReference {
+        nrmse: m(&nrmse),
+        high_freq_power_fraction: m(&hf),
+    }
+}
+
 /// Run the neuron-count sweep: each count as an isolated spiking CPG compared with the maths
 /// model. Returns the entries of the runs made and, when one of them (or the maths reference)
 /// did not finish, why: the sweep then stops there.
@@ -98,10 +135,7 @@ fn sweep(
     stop: &AtomicBool,
     progress: &mut dyn Progress,
 ) -> (Vec<SweepEntry>, Option<StopReason>) {
-    let mut maths = scn.clone();
-    maths.cpg.model = CpgModel::Maths;
-    maths.body.enabled = false;
-    maths.control.enabled = false;
+    let maths = maths_twin(scn);
     let mut out = Vec::new();
     let run = "sweep reference run (maths)";
     let reference = match sub_run(run, sim::run(&maths, file, stop, &mut NoProgress)) {
@@ -123,32 +157,15 @@ fn sweep(
             return (out, Some(sub_run_reason(&run, o.stop_reason)));
         }
         let t_a = s.analysis_from_s();
-        let r = o.record.trace.range(t_a, f64::INFINITY);
-        let mut nrmse = Vec::new();
-        let mut hf = Vec::new();
-        for j in 0..o.record.trace.psi_rad.len() {
-            let n_common = r.end.min(reference.record.trace.len());
-            if n_common <= r.start {
-                break;
-            }
-            if let Ok(q) = cpg::metrics::signal_quality(
-                &o.record.trace.psi_rad[j][r.start..n_common],
-                &reference.record.trace.psi_rad[j][r.start..n_common],
-                o.record.dt_s,
-            ) {
-                nrmse.push(q.nrmse);
-                hf.push(q.high_freq_power_fraction);
-            }
-        }
-        let m = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+        let q = maths_comparison(&o, &reference, t_a);
         out.push(SweepEntry {
             neurons_per_ensemble: n,
             neurons_total: o.neurons_total,
             frequency_hz: cpg::metrics::gait_report(&o.record.trace, t_a, f64::INFINITY)
                 .ok()
                 .map(|g| g.frequency_hz),
-            nrmse: m(&nrmse),
-            high_freq_power_fraction: m(&hf),
+            nrmse: q.nrmse,
+            high_freq_power_fraction: q.high_freq_power_fraction,
             build_s: o.build_s,
             run_s: o.run_s,
         });
@@ -290,6 +307,20 @@ pub fn execute(
             Ok(reference) if reference.complete => {
                 summary.perturbation =
                     summary::perturbation_summary(&outcome.record, &reference.record, scn);
+            }
+            Ok(reference) => reason = sub_run_reason(run, reference.stop_reason),
+            Err(r) => reason = r,
+        }
+    }
+    if scn.analysis.maths_reference && reason.is_finished() {
+        let run = "maths reference run";
+        match sub_run(run, sim::run(&maths_twin(scn), file, stop, &mut NoProgress)) {
+            Ok(reference) if reference.complete => {
+                summary.maths_reference = Some(maths_comparison(
+                    &outcome,
+                    &reference,
+                    scn.analysis_from_s(),
+                ));
             }
             Ok(reference) => reason = sub_run_reason(run, reference.stop_reason),
             Err(r) => reason = r,

@@ -267,6 +267,10 @@ pub struct AnalysisSection {
     /// Length of the trailing moving average of the head yaw used for the reported heading errors (s);
     /// about two gait periods, so the undulation of the head (±20° at 0.9 Hz) averages out.
     pub heading_window_s: f64,
+    /// Also run the maths model with the same seed, drives and initial state (no body, no
+    /// controller) and report the Ψ NRMSE and high-frequency power of this run against it
+    /// (`summary.maths_reference`); the one-count form of `[sweep]`, for sweep files.
+    pub maths_reference: bool,
 }
 
 impl Default for AnalysisSection {
@@ -276,6 +280,7 @@ impl Default for AnalysisSection {
             heading_from_s: -1.0,
             phase_settle_s: 2.0,
             heading_window_s: 2.0,
+            maths_reference: false,
         }
     }
 }

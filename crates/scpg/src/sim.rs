@@ -209,6 +209,23 @@ pub trait Progress {
     }
 }
 
+/// Worker threads of the spiking network's step in this process (0: all cores).
+static THREADS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Sets the worker threads of every spiking CPU network built afterwards in this process
+/// (`None`: all cores, the default). Results are the same bits for any count; a sweep's workers
+/// use it so that the pool fills the machine without oversubscribing it.
+pub fn set_threads(threads: Option<usize>) {
+    THREADS.store(threads.unwrap_or(0), std::sync::atomic::Ordering::Relaxed);
+}
+
+fn threads() -> Option<usize> {
+    match THREADS.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => None,
+        n => Some(n),
+    }
+}
+
 /// A thread-safe progress callback (done, total), for work that reports from other threads
 /// (the decoder solves of the network build).
 pub type SyncProgress = std::sync::Arc<dyn Fn(u64, u64) + Send + Sync>;
@@ -478,7 +495,7 @@ pub fn build_cpg(
             };
             let backend = match scn.cpg.backend {
                 BackendKind::Cpu => cpg::BackendChoice::Cpu(nef::SimOptions {
-                    threads: None,
+                    threads: threads(),
                     build,
                 }),
                 BackendKind::Loihi => cpg::BackendChoice::Custom(neuromorphic::loihi_backend(

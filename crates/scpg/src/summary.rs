@@ -149,6 +149,16 @@ pub struct SweepEntry {
     pub run_s: f64,
 }
 
+/// This run's joint targets Ψ against the maths model's (`analysis.maths_reference`).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct MathsReference {
+    /// Mean over joints of the Ψ NRMSE against the maths model after best alignment, over the
+    /// analysis window.
+    pub nrmse: Option<f64>,
+    /// Mean over joints of the fraction of Ψ power above 5× the oscillation frequency.
+    pub high_freq_power_fraction: Option<f64>,
+}
+
 /// Everything in `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
@@ -221,6 +231,8 @@ pub struct Summary {
     pub perturbation: Option<PerturbationSummary>,
     /// Neuron-count sweep (I2).
     pub sweep: Vec<SweepEntry>,
+    /// Ψ against the maths model (`analysis.maths_reference`); null when not asked for.
+    pub maths_reference: Option<MathsReference>,
     /// Notes about outputs that do not apply (e.g. no spikes for the maths model).
     pub notes: Vec<String>,
     /// Files in the run folder.
@@ -525,6 +537,7 @@ pub fn summarize(out: &RunOutcome, scn: &Scenario) -> Summary {
         zones: zones(rec, scn),
         perturbation: None,
         sweep: Vec::new(),
+        maths_reference: None,
         notes,
         files: Vec::new(),
     }
