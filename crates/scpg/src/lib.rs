@@ -12,6 +12,7 @@
 //! - [`output`], [`plots`], [`anim`]: files of the run folder, all written atomically; [`draw`]:
 //!   the drawing helpers plots and animation share (font, colours, PNG/SVG, bounds, robot outline).
 //! - [`app`]: one run into its folder ([`app::execute`]); [`builtin`]: the scenarios compiled in.
+//! - [`sweep`]: parameter sweeps over any scenario key, locally or on Slurm (`scpg sweep`).
 
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
@@ -27,6 +28,7 @@ pub mod scenario;
 pub mod sim;
 pub mod stream;
 pub mod summary;
+pub mod sweep;
 
 pub use control::HeadingController;
 pub use scenario::{CpgModel, Scenario, ScenarioError};

@@ -12,6 +12,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+mod sweep_cmd;
+
 #[derive(Parser)]
 #[command(
     name = "scpg",
@@ -47,6 +49,9 @@ enum Command {
     },
     /// List the built-in scenarios, one line each.
     List,
+    /// Run a parameter sweep (a sweep file, see docs/sweeps.md) on all cores or on Slurm;
+    /// `scpg sweep status DIR`, `scpg sweep collect DIR`.
+    Sweep(SweepArgs),
     /// Map the scenario's spiking CPG onto Loihi or SpiNNaker cores, chips and boards; prints a
     /// table and, as its last line, one JSON object (fits, cores, chips, boards, ...).
     Map {
@@ -75,6 +80,70 @@ enum Command {
         /// Print the resolved scenario.
         #[arg(long)]
         verbose: bool,
+    },
+}
+
+#[derive(clap::Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+struct SweepArgs {
+    #[command(subcommand)]
+    action: Option<SweepAction>,
+    /// Sweep file (`sweeps/*.toml`).
+    #[arg(required = true)]
+    file: Option<PathBuf>,
+    /// Where the tasks run: local (a pool of worker processes) or slurm (one sbatch array).
+    #[arg(long, default_value = "local", value_parser = ["local", "slurm"])]
+    engine: String,
+    /// Local: worker processes at once (default: one per core). Slurm: most array tasks
+    /// running at once (default: the sweep file's slurm.max_running, 0 = no limit).
+    #[arg(long, value_name = "N")]
+    jobs: Option<usize>,
+    /// Sweep folder (default: runs/sweep-<name>); a rerun into it skips finished tasks.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// List the tasks (index, id, status, axis values) and run nothing.
+    #[arg(long)]
+    dry_run: bool,
+    /// Override a key of the base scenario, as for `run` (repeatable).
+    #[arg(long = "set", value_name = "KEY.PATH=VALUE")]
+    set: Vec<String>,
+    /// Run only task I in this process (what the pool's workers and Slurm array tasks run).
+    #[arg(long, value_name = "I")]
+    task: Option<usize>,
+    /// Threads of each task (default: the cores divided among the workers).
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+    /// Slurm: wait until the array has finished, then collect.
+    #[arg(long)]
+    wait: bool,
+    /// Slurm: time limit per task (default: the sweep file's slurm.time).
+    #[arg(long, value_name = "TIME")]
+    time: Option<String>,
+    /// Slurm: memory per task (default: the sweep file's slurm.mem).
+    #[arg(long, value_name = "SIZE")]
+    mem: Option<String>,
+    /// Slurm: CPUs per task (default: the sweep file's slurm.cpus_per_task).
+    #[arg(long, value_name = "N")]
+    cpus_per_task: Option<usize>,
+    /// Slurm: partition (default: the sweep file's slurm.partition, else the cluster's default).
+    #[arg(long, value_name = "NAME")]
+    partition: Option<String>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Subcommand)]
+enum SweepAction {
+    /// Where the tasks of a sweep folder stand (folders, and squeue for Slurm jobs).
+    Status {
+        /// Sweep folder.
+        dir: PathBuf,
+    },
+    /// Write the results table (results.csv, results.jsonl) and the plots of a sweep folder.
+    Collect {
+        /// Sweep folder.
+        dir: PathBuf,
     },
 }
 
@@ -268,6 +337,17 @@ fn run_cmd(
 fn main() {
     let cli = Cli::parse();
     let code = match cli.command {
+        Command::Sweep(args) => match sweep_cmd::main(args) {
+            Ok(c) => c,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                if e.downcast_ref::<scpg::sweep::SweepError>().is_some() {
+                    2
+                } else {
+                    1
+                }
+            }
+        },
         Command::Run {
             scenario,
             mut set,
