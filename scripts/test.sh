@@ -4,12 +4,16 @@
 # `scpg` Python package with Nengo's test-suite tools - then runs the whole workspace's Rust
 # tests in release mode, the Python package's tests, and Nengo 4.1's own test suite on
 # scpg.Simulator (python/nengo-suite/pytest.ini lists the tests the backend does not support,
-# each with its reason). Arguments are passed to `cargo test`.
+# each with its reason). It also starts a single-node Slurm on this machine
+# (scripts/slurm-local.sh: Debian's slurm-wlm and munge, installed when missing) for the sweep
+# tests, which submit real `sbatch --array` jobs to it. Arguments are passed to `cargo test`.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 SCPG_NENGO_PYTHON="$(bash scripts/nengo-venv.sh | tail -n 1)"
 export SCPG_NENGO_PYTHON
 export SCPG_LOIHI_PYTHON="$(bash scripts/loihi-venv.sh | tail -n 1)"
+bash scripts/slurm-local.sh start
+export SCPG_TEST_SLURM=1
 cargo test --release --workspace "$@"
 py="$(bash scripts/python-venv.sh | tail -n 1)"
 "${py}" -m pytest -q python/tests
