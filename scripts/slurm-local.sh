@@ -45,6 +45,8 @@ write_conf() {
   # the cgroup plugins then refuse to start. linuxproc tracks job processes by parent pid, which
   # is enough for scancel here. No accounting daemon (slurmdbd): sacct reports that accounting
   # storage is disabled, which is expected; `scontrol show job` knows finished jobs for MinJobAge.
+  # batch_sched_delay=0, sched_min_interval=0: start the next array task as soon as one ends
+  # (Slurm's defaults let a one-node cluster idle ~2 s between short tasks; docs/benchmarks.md).
   # CR_Core_Memory makes --mem count for scheduling; DefMemPerCPU gives jobs that don't ask
   # for memory a share per core, or each would be given the whole node and they'd run serially.
   cat <<EOF
@@ -68,6 +70,7 @@ StateSaveLocation=/var/spool/slurmctld
 SlurmctldLogFile=${LOGDIR}/slurmctld.log
 SlurmdLogFile=${LOGDIR}/slurmd.log
 MinJobAge=300
+SchedulerParameters=batch_sched_delay=0,sched_min_interval=0
 MailProg=/bin/true
 KillWait=5
 NodeName=${H} CPUs=${cpus} RealMemory=${mem} State=UNKNOWN
@@ -90,7 +93,7 @@ stop_daemons() {
 }
 
 start() {
-  [[ "$(id -u)" == 0 ]] || die "must run as root"
+  [[ "$(id -u)" == 0 ]] || die "must run as root (or: sudo bash scripts/slurm-local.sh start)"
   if ! command -v slurmctld >/dev/null || ! command -v munged >/dev/null; then
     say "installing slurm-wlm and munge"
     apt-get update -q >&2
@@ -168,6 +171,12 @@ status() {
   (( ok == 0 )) && say "usable" || say "not usable"
   return "${ok}"
 }
+
+# Not root: go on as root through a password-less sudo where there is one.
+if [[ "$(id -u)" != 0 && "${1:-}" =~ ^(start|stop)$ ]] && command -v sudo >/dev/null \
+  && sudo -n true 2>/dev/null; then
+  exec sudo -n bash "${BASH_SOURCE[0]}" "$@"
+fi
 
 case "${1:-}" in
   start) start ;;

@@ -142,52 +142,58 @@ pub fn run_pool(
     bar.set_prefix(format!("sweep {}", plan.name));
     bar.enable_steady_tick(Duration::from_millis(250));
     let mut queue = todo.into_iter();
-    let mut running: Vec<(usize, Child)> = Vec::new();
+    // Each worker has a thread that waits for it and reports its exit: the pool wakes the moment
+    // a worker ends (no polling gap between tasks), and at least every 250 ms for the bar.
+    let (tx, rx) = std::sync::mpsc::channel::<(usize, std::io::Result<std::process::ExitStatus>)>();
+    let mut running = 0usize;
     let message =
         |r: &PoolReport, n: usize| format!("done {} failed {} running {n}", r.done, r.failed);
     loop {
-        while running.len() < opts.jobs && !stop.load(Ordering::SeqCst) {
+        while running < opts.jobs && !stop.load(Ordering::SeqCst) {
             let Some(i) = queue.next() else { break };
-            let child = worker(plan, dir, opts, i)?;
+            let mut child = worker(plan, dir, opts, i)?;
             workers
                 .lock()
                 .unwrap_or_else(|e| e.into_inner())
                 .push((i, child.id()));
-            running.push((i, child));
+            let tx = tx.clone();
+            std::thread::spawn(move || {
+                let _ = tx.send((i, child.wait()));
+            });
+            running += 1;
         }
-        bar.set_message(message(&report, running.len()));
-        if running.is_empty() {
+        bar.set_message(message(&report, running));
+        if running == 0 {
             break;
         }
-        std::thread::sleep(Duration::from_millis(50));
-        let mut k = 0;
-        while k < running.len() {
-            let status = running[k].1.try_wait().context("waiting for a worker")?;
-            let Some(status) = status else {
-                k += 1;
-                continue;
-            };
-            let (i, _) = running.swap_remove(k);
-            workers
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .retain(|&(j, _)| j != i);
-            match task::state(dir, &plan.tasks[i].id).status {
-                TaskStatus::Done => report.done += 1,
-                _ if stop.load(Ordering::SeqCst) => report.stopped += 1,
-                _ => {
-                    report.failed += 1;
-                    bar.suspend(|| {
-                        eprintln!(
-                            "task {i} failed (exit status {}): see {}",
-                            status.code().map_or("signal".into(), |c| c.to_string()),
-                            dir.join("logs").join(format!("task-{i}.log")).display()
-                        )
-                    });
-                }
+        let (i, status) = match rx.recv_timeout(Duration::from_millis(250)) {
+            Ok(v) => v,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => continue,
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                anyhow::bail!("lost track of the workers")
             }
-            bar.inc(1);
+        };
+        running -= 1;
+        let status = status.context("waiting for a worker")?;
+        workers
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .retain(|&(j, _)| j != i);
+        match task::state(dir, &plan.tasks[i].id).status {
+            TaskStatus::Done => report.done += 1,
+            _ if stop.load(Ordering::SeqCst) => report.stopped += 1,
+            _ => {
+                report.failed += 1;
+                bar.suspend(|| {
+                    eprintln!(
+                        "task {i} failed (exit status {}): see {}",
+                        status.code().map_or("signal".into(), |c| c.to_string()),
+                        dir.join("logs").join(format!("task-{i}.log")).display()
+                    )
+                });
+            }
         }
+        bar.inc(1);
     }
     report.stopped += queue.count();
     bar.finish_and_clear();
