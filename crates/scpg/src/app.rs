@@ -31,6 +31,7 @@ pub const CLOSED_LOOP_FILES: &[&str] = &[
     "robot.gif",
     "snapshots.png",
     "snapshots.svg",
+    "viewer.html",
 ];
 
 /// What a finished (or stopped) run left behind.
@@ -207,12 +208,14 @@ fn write_data(
     dir: &Path,
     scn: &Scenario,
     rec: &sim::RunRecord,
+    summary: &Summary,
     series: TimeseriesStream,
     files: &mut Vec<String>,
     progress: &mut dyn Progress,
 ) -> Result<()> {
     let steps = 2
         + usize::from(scn.output.plots)
+        + usize::from(scn.output.viewer)
         + 2 * usize::from(scn.output.animation && rec.body.is_some());
     progress.begin("write", steps as u64);
     let mut done = 0;
@@ -233,6 +236,12 @@ fn write_data(
     progress.update(done, None);
     if scn.output.plots {
         files.extend(crate::plots::write_plots(dir, rec, scn)?);
+        done += 1;
+        progress.update(done, None);
+    }
+    if scn.output.viewer {
+        crate::viewer::write_viewer(dir, rec, scn, summary)?;
+        files.push("viewer.html".into());
         done += 1;
         progress.update(done, None);
     }
@@ -341,8 +350,21 @@ pub fn execute(
         reason.clone()
     };
     summary.files = files.clone();
-    let written = write_summary(dir, &summary)
-        .and_then(|()| write_data(dir, scn, &outcome.record, series, &mut files, progress));
+    // The viewer shows the run as it ends when every file is written.
+    let mut shown = summary.clone();
+    shown.complete = reason.is_finished();
+    shown.stop_reason = reason.clone();
+    let written = write_summary(dir, &summary).and_then(|()| {
+        write_data(
+            dir,
+            scn,
+            &outcome.record,
+            &shown,
+            series,
+            &mut files,
+            progress,
+        )
+    });
     if let Err(e) = written {
         progress.end();
         reason = write_failure(dir, &e);

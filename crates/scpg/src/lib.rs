@@ -12,6 +12,7 @@
 //! - [`output`], [`plots`], [`anim`]: files of the run folder, all written atomically; [`draw`]:
 //!   the drawing helpers plots and animation share (font, colours, PNG/SVG, bounds, robot outline).
 //! - [`app`]: one run into its folder ([`app::execute`]); [`builtin`]: the scenarios compiled in.
+//! - [`viewer`]: `viewer.html`, the run in the browser (self-contained); [`serve`]: `scpg view`.
 //! - [`sweep`]: parameter sweeps over any scenario key, locally or on Slurm (`scpg sweep`).
 
 #![forbid(unsafe_code)]
@@ -25,10 +26,12 @@ pub mod draw;
 pub mod output;
 pub mod plots;
 pub mod scenario;
+pub mod serve;
 pub mod sim;
 pub mod stream;
 pub mod summary;
 pub mod sweep;
+pub mod viewer;
 
 pub use control::HeadingController;
 pub use scenario::{CpgModel, Scenario, ScenarioError};

@@ -49,6 +49,14 @@ enum Command {
     },
     /// List the built-in scenarios, one line each.
     List,
+    /// Serve a run folder's viewer.html on 127.0.0.1 (the page that also opens from file://).
+    View {
+        /// Run folder (made by `scpg run`).
+        dir: PathBuf,
+        /// Port on 127.0.0.1 (0: any free port).
+        #[arg(long, default_value_t = 8350)]
+        port: u16,
+    },
     /// Run a parameter sweep (a sweep file, see docs/sweeps.md) on all cores or on Slurm;
     /// `scpg sweep status DIR`, `scpg sweep collect DIR`.
     Sweep(SweepArgs),
@@ -337,6 +345,18 @@ fn run_cmd(
 fn main() {
     let cli = Cli::parse();
     let code = match cli.command {
+        Command::View { dir, port } => match scpg::serve::view(&dir, port, |url| {
+            say(format_args!(
+                "serving {} at {url} (Ctrl-C to stop)",
+                dir.display()
+            ))
+        }) {
+            Ok(()) => 0,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                1
+            }
+        },
         Command::Sweep(args) => match sweep_cmd::main(args) {
             Ok(c) => c,
             Err(e) => {

@@ -295,6 +295,8 @@ pub struct OutputSection {
     pub plots: bool,
     /// Write the animated GIF and the snapshot strip.
     pub animation: bool,
+    /// Write `viewer.html` (the run in the browser, self-contained).
+    pub viewer: bool,
     /// Frames per second of the GIF (1/s).
     pub gif_fps: f64,
     /// Simulated seconds shown per second of GIF playback.
@@ -321,6 +323,7 @@ impl Default for OutputSection {
             sample_dt_s: 0.005,
             plots: true,
             animation: true,
+            viewer: true,
             gif_fps: 10.0,
             gif_speed: 2.0,
             gif_width_px: 480,
