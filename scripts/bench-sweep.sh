@@ -23,7 +23,7 @@ metrics = ["forward_speed_mps", "turn_rate_deg_s", "frequency_hz"]
 cpg.model = "maths"
 duration_s = 20.0
 drive.schedule = []
-output = { plots = false, animation = false, sample_dt_s = 0.05 }
+output = { plots = false, animation = false, viewer = false, sample_dt_s = 0.05 }
 [axes]
 drive.left = { start = 1.5, stop = 4.5, num = 5 }
 drive.right = { start = 1.5, stop = 4.5, num = 5 }

@@ -6,7 +6,8 @@
 # scpg.Simulator (python/nengo-suite/pytest.ini lists the tests the backend does not support,
 # each with its reason). It also starts a single-node Slurm on this machine
 # (scripts/slurm-local.sh: Debian's slurm-wlm and munge, installed when missing) for the sweep
-# tests, which submit real `sbatch --array` jobs to it. Arguments are passed to `cargo test`.
+# tests, which submit real `sbatch --array` jobs to it, and installs Debian's Chromium for the
+# viewer tests (headless, a real browser). Arguments are passed to `cargo test`.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 SCPG_NENGO_PYTHON="$(bash scripts/nengo-venv.sh | tail -n 1)"
@@ -14,6 +15,11 @@ export SCPG_NENGO_PYTHON
 export SCPG_LOIHI_PYTHON="$(bash scripts/loihi-venv.sh | tail -n 1)"
 bash scripts/slurm-local.sh start
 export SCPG_TEST_SLURM=1
+# Headless Chromium for the viewer tests (Debian's package, installed when missing, as root).
+if ! command -v chromium > /dev/null; then
+  apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium
+fi
+export SCPG_TEST_BROWSER=1
 cargo test --release --workspace "$@"
 py="$(bash scripts/python-venv.sh | tail -n 1)"
 "${py}" -m pytest -q python/tests
