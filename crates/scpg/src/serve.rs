@@ -63,15 +63,31 @@ fn content_type(name: &str) -> &'static str {
     }
 }
 
+/// Whether `name` is a plain file name of the folder: no separator, not `.` or `..`, not
+/// absolute (a `summary.json` is data, and could list anything).
+fn plain_name(name: &str) -> bool {
+    !name.is_empty() && name != "." && name != ".." && !name.contains(['/', '\\', '\0'])
+}
+
+/// The file `name` of the run folder, when it is listed, plain, and (symbolic links resolved)
+/// inside the folder.
+fn resolve(s: &Served, name: &str) -> Option<PathBuf> {
+    if !plain_name(name) || !s.files.iter().any(|f| f == name) {
+        return None;
+    }
+    let p = s.dir.join(name).canonicalize().ok()?;
+    p.starts_with(&s.dir).then_some(p)
+}
+
 async fn file(s: &Served, name: &str) -> Response {
-    if !s.files.iter().any(|f| f == name) {
+    let Some(path) = resolve(s, name) else {
         return (
             StatusCode::NOT_FOUND,
             format!("no file {name:?} in this run\n"),
         )
             .into_response();
-    }
-    match tokio::fs::read(s.dir.join(name)).await {
+    };
+    match tokio::fs::read(path).await {
         Ok(bytes) => ([(header::CONTENT_TYPE, content_type(name))], bytes).into_response(),
         Err(e) => (
             StatusCode::INTERNAL_SERVER_ERROR,
@@ -79,6 +95,25 @@ async fn file(s: &Served, name: &str) -> Response {
         )
             .into_response(),
     }
+}
+
+/// Requests must name this server by a loopback host (`127.0.0.1:<port>` or `localhost:<port>`):
+/// a page elsewhere that rebinds its own host name to 127.0.0.1 gets 403, not the run's files.
+async fn loopback_host(req: axum::extract::Request, next: axum::middleware::Next) -> Response {
+    let host = req
+        .headers()
+        .get(header::HOST)
+        .and_then(|h| h.to_str().ok())
+        .unwrap_or("");
+    let name = host.rsplit_once(':').map_or(host, |(h, _)| h);
+    if !matches!(name, "127.0.0.1" | "localhost") {
+        return (
+            StatusCode::FORBIDDEN,
+            "only http://127.0.0.1:<port>/ is served\n",
+        )
+            .into_response();
+    }
+    next.run(req).await
 }
 
 /// The router of a run folder: `/` and `/viewer.html` (the page), `/files/<name>`.
@@ -100,6 +135,7 @@ fn router(s: Arc<Served>) -> Router {
                 },
             ),
         )
+        .layer(axum::middleware::from_fn(loopback_host))
         .with_state(s)
 }
 
@@ -107,10 +143,10 @@ fn router(s: Arc<Served>) -> Router {
 /// SIGTERM; `ready` is called with the URL once the socket listens.
 pub fn view(dir: &Path, port: u16, ready: impl FnOnce(&str)) -> Result<()> {
     let files = run_files(dir)?;
-    let served = Arc::new(Served {
-        dir: dir.to_path_buf(),
-        files,
-    });
+    let dir = dir
+        .canonicalize()
+        .with_context(|| format!("resolving {}", dir.display()))?;
+    let served = Arc::new(Served { dir, files });
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()

@@ -93,7 +93,9 @@ pub fn data(rec: &RunRecord, scn: &Scenario, s: &Summary, live: bool) -> Value {
         "drive_left_scheduled": series(idx.iter().map(|&i| rec.scheduled.get(i).map_or(f64::NAN, |d| d.left))),
         "drive_right_scheduled": series(idx.iter().map(|&i| rec.scheduled.get(i).map_or(f64::NAN, |d| d.right))),
         "heading_error_deg": heading.as_ref().map(|(_, e)| {
-            series(idx.iter().map(|&i| e[body_index(tr.time_s[i], e.len())].to_degrees()))
+            series(idx.iter().map(|&i| {
+                e.get(body_index(tr.time_s[i], e.len())).map_or(f64::NAN, |v| v.to_degrees())
+            }))
         }),
     });
     let body_json = body.map(|b| {
@@ -179,10 +181,11 @@ pub fn data(rec: &RunRecord, scn: &Scenario, s: &Summary, live: bool) -> Value {
     })
 }
 
-/// The page with `data` inlined. `</` in the JSON is written `<\/`, so no string of the
-/// scenario (a description, a zone name) can end the script element.
+/// The page with `data` inlined. Every `<` in the JSON is written `\u003c` (the same string to
+/// JSON and JavaScript), so no string of the scenario (a description, a zone name) can end the
+/// script element or change how the HTML parser reads it (`<!--`, `</script>`).
 pub fn page(data: &Value) -> String {
-    let json = data.to_string().replace("</", "<\\/");
+    let json = data.to_string().replace('<', "\\u003c");
     TEMPLATE
         .replacen("/*SCPG_UPLOT_CSS*/", UPLOT_CSS, 1)
         .replacen("/*SCPG_UPLOT_JS*/", UPLOT_JS, 1)
@@ -206,6 +209,18 @@ mod tests {
         assert_eq!(r(2.718281828e-9), json!(2.7183e-9));
         assert_eq!(r(f64::NAN), Value::Null);
         assert_eq!(r(0.0), json!(0.0));
+    }
+
+    #[test]
+    fn no_scenario_string_can_leave_the_script() {
+        let d = json!({"run": {"description": "a </script><!--<script> b"}});
+        let p = page(&d);
+        let start = p.find("window.SCPG_DATA = ").unwrap();
+        let tail = &p[start..];
+        let end = tail.find("</script>").unwrap();
+        assert!(!tail[..end].contains('<'), "{}", &tail[..end]);
+        let json = &tail["window.SCPG_DATA = ".len()..tail[..end].rfind(';').unwrap()];
+        assert_eq!(serde_json::from_str::<Value>(json).unwrap(), d);
     }
 
     #[test]

@@ -128,7 +128,7 @@ fn page_data(dir: &Path) -> Value {
     let html = std::fs::read_to_string(dir.join("viewer.html")).unwrap();
     let start = html.find("window.SCPG_DATA = ").unwrap() + "window.SCPG_DATA = ".len();
     let end = start + html[start..].find(";</script>").unwrap();
-    serde_json::from_str(&html[start..end].replace("<\\/", "</")).unwrap()
+    serde_json::from_str(&html[start..end]).unwrap()
 }
 
 fn close(a: f64, b: f64) -> bool {
@@ -258,10 +258,15 @@ fn the_robot_is_drawn_where_the_trajectory_says() {
 
 /// GET `path` from `addr` over HTTP/1.1; (status, body).
 fn get(addr: &str, path: &str) -> (u16, Vec<u8>) {
+    get_as(addr, path, addr)
+}
+
+/// GET `path` from `addr` naming the server `host`.
+fn get_as(addr: &str, path: &str, host: &str) -> (u16, Vec<u8>) {
     let mut s = std::net::TcpStream::connect(addr).unwrap();
     write!(
         s,
-        "GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"
+        "GET {path} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n\r\n"
     )
     .unwrap();
     let mut resp = Vec::new();
@@ -329,6 +334,67 @@ fn scpg_view_serves_the_same_page_on_loopback_only() {
         status.success(),
         "scpg view did not stop cleanly on SIGTERM: {status}"
     );
+}
+
+/// Start `scpg view DIR --port 0`; the child and its address.
+fn serve(dir: &Path) -> (std::process::Child, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_scpg"))
+        .arg("view")
+        .arg(dir)
+        .args(["--port", "0"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("http://"))
+        .unwrap_or_else(|| panic!("{line}"));
+    let addr = url
+        .trim_start_matches("http://")
+        .trim_end_matches('/')
+        .to_string();
+    (child, addr)
+}
+
+/// A summary is data: names it lists that leave the folder (absolute, `..`, a symbolic link
+/// out) are not served, and a request naming another host (DNS rebinding) is refused.
+#[test]
+fn scpg_view_serves_nothing_outside_the_run_folder() {
+    let run = &run();
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("copy");
+    std::fs::create_dir(&dir).unwrap();
+    std::fs::copy(run.join("viewer.html"), dir.join("viewer.html")).unwrap();
+    std::fs::write(tmp.path().join("secret.txt"), "secret").unwrap();
+    std::os::unix::fs::symlink(tmp.path().join("secret.txt"), dir.join("link.txt")).unwrap();
+    let secret = tmp.path().join("secret.txt").display().to_string();
+    let summary = serde_json::json!({
+        "files": ["viewer.html", "summary.json", secret, "../secret.txt", "link.txt"]
+    });
+    std::fs::write(dir.join("summary.json"), summary.to_string()).unwrap();
+    let (mut child, addr) = serve(&dir);
+    assert_eq!(get(&addr, "/files/summary.json").0, 200);
+    let abs = secret.replace('/', "%2F");
+    for path in [
+        format!("/files/{abs}"),
+        "/files/..%2Fsecret.txt".to_string(),
+        "/files/link.txt".to_string(),
+    ] {
+        let (st, body) = get(&addr, &path);
+        assert_eq!(st, 404, "{path}: {}", String::from_utf8_lossy(&body));
+    }
+    let port = addr.rsplit(':').next().unwrap();
+    assert_eq!(get_as(&addr, "/", &format!("localhost:{port}")).0, 200);
+    assert_eq!(
+        get_as(&addr, "/", &format!("attacker.example:{port}")).0,
+        403
+    );
+    let _ = Command::new("kill").arg(child.id().to_string()).status();
+    child.wait().unwrap();
 }
 
 #[test]
