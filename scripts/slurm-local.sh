@@ -116,8 +116,13 @@ start() {
   local new
   new="$(write_conf)"
   if [[ ! -f "${CONF}" ]] || [[ "$(cat "${CONF}")" != "${new}" ]]; then
-    [[ ! -f "${CONF}" ]] || head -n 1 "${CONF}" | grep -qF "${MARK}" \
-      || say "replacing ${CONF}, which this script did not write"
+    # A configuration this script did not write belongs to a real cluster (or to someone's own
+    # setup): never replace it unless asked to.
+    if [[ -f "${CONF}" ]] && ! head -n 1 "${CONF}" | grep -qF "${MARK}"; then
+      [[ "${SCPG_SLURM_FORCE:-0}" == 1 ]] \
+        || die "${CONF} was not written by this script (a real cluster's?): leaving it and its daemons alone; SCPG_SLURM_FORCE=1 replaces it"
+      say "replacing ${CONF}, which this script did not write (SCPG_SLURM_FORCE=1)"
+    fi
     printf '%s\n' "${new}" > "${CONF}"
     say "wrote ${CONF}"
     if alive /run/slurmctld.pid || alive /run/slurmd.pid; then

@@ -40,11 +40,33 @@ pub fn main(a: SweepArgs) -> Result<i32> {
     if let Some(i) = a.task {
         return run_task(&plan, &dir, i, a.threads);
     }
+    // What Slurm is asked for is checked before the folder is made.
+    let slurm_opts = (a.engine == "slurm")
+        .then(|| -> Result<SlurmOptions> {
+            let o = slurm_options(&plan, &a);
+            slurm::check_options(&o)?;
+            Ok(o)
+        })
+        .transpose()?;
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     plan.record().write(&dir)?;
-    match a.engine.as_str() {
-        "slurm" => slurm_engine(&plan, &file, &dir, &a),
-        _ => local_engine(&plan, &dir, &a),
+    match slurm_opts {
+        Some(o) => slurm_engine(&plan, &file, &dir, &a, &o),
+        None => local_engine(&plan, &dir, &a),
+    }
+}
+
+/// The sweep file's `[slurm]` with the flags on top.
+fn slurm_options(plan: &Plan, a: &SweepArgs) -> SlurmOptions {
+    SlurmOptions {
+        time: a.time.clone().unwrap_or_else(|| plan.slurm.time.clone()),
+        mem: a.mem.clone().unwrap_or_else(|| plan.slurm.mem.clone()),
+        cpus_per_task: a.cpus_per_task.unwrap_or(plan.slurm.cpus_per_task).max(1),
+        partition: a
+            .partition
+            .clone()
+            .unwrap_or_else(|| plan.slurm.partition.clone()),
+        max_running: a.jobs.unwrap_or(plan.slurm.max_running),
     }
 }
 
@@ -138,7 +160,9 @@ fn run_task(plan: &Plan, dir: &Path, i: usize, threads: Option<usize>) -> Result
 
 fn local_engine(plan: &Plan, dir: &Path, a: &SweepArgs) -> Result<i32> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let (jobs, threads) = local::default_jobs_threads(cores, plan.tasks.len(), a.jobs);
+    // Sized to what is left to run, so a resumed sweep of few tasks gives them the cores.
+    let left = local::todo(plan, dir).0.len();
+    let (jobs, threads) = local::default_jobs_threads(cores, left, a.jobs);
     let threads = a.threads.unwrap_or(threads);
     let opts = LocalOptions {
         exe: std::env::current_exe().context("finding the scpg executable")?,
@@ -188,56 +212,44 @@ fn absolute(p: &Path) -> Result<PathBuf> {
     std::path::absolute(p).with_context(|| format!("making {} absolute", p.display()))
 }
 
-fn slurm_engine(plan: &Plan, file: &Path, dir: &Path, a: &SweepArgs) -> Result<i32> {
-    let o = SlurmOptions {
-        time: a.time.clone().unwrap_or_else(|| plan.slurm.time.clone()),
-        mem: a.mem.clone().unwrap_or_else(|| plan.slurm.mem.clone()),
-        cpus_per_task: a.cpus_per_task.unwrap_or(plan.slurm.cpus_per_task).max(1),
-        partition: a
-            .partition
-            .clone()
-            .unwrap_or_else(|| plan.slurm.partition.clone()),
-        max_running: a.jobs.unwrap_or(plan.slurm.max_running),
-    };
-    let mut todo = Vec::new();
-    let mut elsewhere = 0;
-    for t in &plan.tasks {
-        match task::state(dir, &t.id).status {
-            TaskStatus::Done => {}
-            TaskStatus::Running => elsewhere += 1,
-            _ => todo.push(t.index),
-        }
-    }
+fn slurm_engine(
+    plan: &Plan,
+    file: &Path,
+    dir: &Path,
+    a: &SweepArgs,
+    o: &SlurmOptions,
+) -> Result<i32> {
+    let (todo, done, elsewhere) = local::todo(plan, dir);
     if todo.is_empty() {
         say(format_args!(
-            "sweep {}: nothing to submit ({} finished, {elsewhere} running elsewhere)",
-            plan.name,
-            plan.tasks.len() - elsewhere
+            "sweep {}: nothing to submit ({done} finished, {elsewhere} running elsewhere)",
+            plan.name
         ));
     } else {
         std::fs::create_dir_all(dir.join("logs"))
-            .with_context(|| format!("creating {}", dir.join("logs").display()))?;
+            .with_context(|| format!("creating {}", dir.display()))?;
         let exe = std::env::current_exe().context("finding the scpg executable")?;
-        let text = slurm::script(
-            plan,
-            &todo,
-            &exe,
-            &absolute(file)?,
-            &absolute(dir)?,
-            &a.set,
-            &o,
-        )?;
-        let script = dir.join("sweep.sbatch");
-        scpg::output::write_bytes(&script, text.as_bytes())?;
-        let id = slurm::submit(&script)?;
-        slurm::record_job(dir, &id)?;
-        say(format_args!(
-            "sweep {}: submitted array job {id} ({} tasks; {} finished before) -> scpg sweep status {}",
-            plan.name,
-            todo.len(),
-            plan.tasks.len() - todo.len() - elsewhere,
-            dir.display()
-        ));
+        let (file, adir) = (absolute(file)?, absolute(dir)?);
+        // One array holds at most MaxArraySize tasks: more are submitted as several arrays,
+        // `sweep.sbatch`, `sweep-1.sbatch`, …
+        let chunk = slurm::max_array_size().max(1);
+        for (k, part) in todo.chunks(chunk).enumerate() {
+            let text = slurm::script(plan, part, &exe, &file, &adir, &a.set, o)?;
+            let script = dir.join(if k == 0 {
+                "sweep.sbatch".to_string()
+            } else {
+                format!("sweep-{k}.sbatch")
+            });
+            scpg::output::write_bytes(&script, text.as_bytes())?;
+            let id = slurm::submit(&script)?;
+            slurm::record_job(dir, &id)?;
+            say(format_args!(
+                "sweep {}: submitted array job {id} ({} tasks; {done} finished before) -> scpg sweep status {}",
+                plan.name,
+                part.len(),
+                dir.display()
+            ));
+        }
     }
     if !a.wait {
         return Ok(0);

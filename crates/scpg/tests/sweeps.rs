@@ -380,9 +380,10 @@ fn slurm_sweep_cancel_and_resume_equals_local() {
         .to_string();
     let script = std::fs::read_to_string(out.join("sweep.sbatch")).unwrap();
     assert!(script.contains("#SBATCH --array=0-5%1"), "{script}");
+    assert!(script.contains("TASKS=(0 1 2 3 4 5)\n"), "{script}");
     assert!(script.contains("#SBATCH --mem=500M"), "{script}");
     assert!(
-        script.contains("--task \"$SLURM_ARRAY_TASK_ID\""),
+        script.contains("--task \"${TASKS[$SLURM_ARRAY_TASK_ID]}\""),
         "{script}"
     );
     let ids = ids(&out);
@@ -443,15 +444,17 @@ fn slurm_sweep_cancel_and_resume_equals_local() {
     );
     assert!(text.contains("6 tasks: 6 done, 0 failed"), "{text}");
     let script = std::fs::read_to_string(out.join("sweep.sbatch")).unwrap();
-    let spec = missing
+    // Array indices 0.. map to the missing tasks.
+    let list = missing
         .iter()
         .map(|i| i.to_string())
         .collect::<Vec<_>>()
-        .join(",");
+        .join(" ");
     assert!(
-        script.contains(&format!("#SBATCH --array={spec}\n")),
+        script.contains(&format!("#SBATCH --array=0-{}\n", missing.len() - 1)),
         "{script}"
     );
+    assert!(script.contains(&format!("TASKS=({list})\n")), "{script}");
     // The same sweep on the local engine: the same table, bit for bit (but the status column).
     let local = tmp.path().join("local");
     ok(&scpg()

@@ -32,14 +32,7 @@ pub fn table(dir: &Path, plan: &PlanRecord) -> Table {
                 .as_ref()
                 .and_then(|s| s.get("seed"))
                 .and_then(|s| s.as_u64())
-                .or_else(|| {
-                    plan.axes
-                        .iter()
-                        .position(|a| a.key == "seed")
-                        .and_then(|i| t.values[i].as_integer())
-                        .map(|s| s as u64)
-                })
-                .unwrap_or(0);
+                .unwrap_or(t.seed);
             let metrics = plan
                 .metrics
                 .iter()
@@ -55,7 +48,13 @@ pub fn table(dir: &Path, plan: &PlanRecord) -> Table {
                 index: t.index,
                 id: t.id.clone(),
                 status: st.status,
-                values: t.values.iter().map(AxisValue::from_toml).collect(),
+                values: (0..plan.axes.len())
+                    .map(|i| {
+                        t.values
+                            .get(i)
+                            .map_or(AxisValue::Text(String::new()), AxisValue::from_toml)
+                    })
+                    .collect(),
                 seed,
                 metrics,
                 error: st.error,
@@ -191,6 +190,16 @@ pub fn collect(dir: &Path) -> Result<Collected> {
     write_bytes(&dir.join("results.jsonl"), jsonl(&t, &plan).as_bytes())?;
     let mut files = vec!["results.csv".to_string(), "results.jsonl".to_string()];
     let plots = super::plots::write_plots(&dir.join("plots"), &t)?;
+    // Figures of an earlier collect that this one did not draw (a metric or a category since
+    // removed) would pass for current ones: they go.
+    if let Ok(entries) = std::fs::read_dir(dir.join("plots")) {
+        for e in entries.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if (name.ends_with(".png") || name.ends_with(".svg")) && !plots.contains(&name) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
     files.extend(plots.into_iter().map(|f| format!("plots/{f}")));
     Ok(Collected { table: t, files })
 }

@@ -108,6 +108,20 @@ fn worker(plan: &Plan, dir: &Path, opts: &LocalOptions, index: usize) -> Result<
         .with_context(|| format!("starting the worker {}", opts.exe.display()))
 }
 
+/// The tasks of `plan` to run now in the sweep folder `dir` (not done, not running elsewhere),
+/// and how many are done and running elsewhere.
+pub fn todo(plan: &Plan, dir: &Path) -> (Vec<usize>, usize, usize) {
+    let (mut todo, mut done, mut elsewhere) = (Vec::new(), 0, 0);
+    for t in &plan.tasks {
+        match task::state(dir, &t.id).status {
+            TaskStatus::Done => done += 1,
+            TaskStatus::Running => elsewhere += 1,
+            _ => todo.push(t.index),
+        }
+    }
+    (todo, done, elsewhere)
+}
+
 /// Run every task of `plan` that has not finished into the sweep folder `dir` with a pool of
 /// `opts.jobs` workers. `stop` (set by the caller's signal handler) stops launching; the handler
 /// itself forwards the signal to `workers` ([`stop_workers`]).
@@ -118,15 +132,12 @@ pub fn run_pool(
     stop: &AtomicBool,
     workers: &Workers,
 ) -> Result<PoolReport> {
-    let mut report = PoolReport::default();
-    let mut todo = Vec::new();
-    for t in &plan.tasks {
-        match task::state(dir, &t.id).status {
-            TaskStatus::Done => report.skipped += 1,
-            TaskStatus::Running => report.elsewhere += 1,
-            _ => todo.push(t.index),
-        }
-    }
+    let (todo, skipped, elsewhere) = todo(plan, dir);
+    let mut report = PoolReport {
+        skipped,
+        elsewhere,
+        ..Default::default()
+    };
     let bar = if opts.quiet {
         ProgressBar::hidden()
     } else {
@@ -151,11 +162,25 @@ pub fn run_pool(
     loop {
         while running < opts.jobs && !stop.load(Ordering::SeqCst) {
             let Some(i) = queue.next() else { break };
-            let mut child = worker(plan, dir, opts, i)?;
+            let mut child = match worker(plan, dir, opts, i) {
+                Ok(c) => c,
+                Err(e) => {
+                    // Nothing more starts; the running workers are stopped and waited for.
+                    stop_workers(workers);
+                    for _ in 0..running {
+                        let _ = rx.recv();
+                    }
+                    return Err(e);
+                }
+            };
             workers
                 .lock()
                 .unwrap_or_else(|e| e.into_inner())
                 .push((i, child.id()));
+            // A signal between the check above and the push has not reached this worker.
+            if stop.load(Ordering::SeqCst) {
+                signal(child.id(), "-TERM");
+            }
             let tx = tx.clone();
             std::thread::spawn(move || {
                 let _ = tx.send((i, child.wait()));
@@ -181,6 +206,8 @@ pub fn run_pool(
             .retain(|&(j, _)| j != i);
         match task::state(dir, &plan.tasks[i].id).status {
             TaskStatus::Done => report.done += 1,
+            // Another process took the task between the plan and the worker's lock.
+            TaskStatus::Running => report.elsewhere += 1,
             _ if stop.load(Ordering::SeqCst) => report.stopped += 1,
             _ => {
                 report.failed += 1;

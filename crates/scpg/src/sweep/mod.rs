@@ -378,10 +378,11 @@ fn range_table(t: &toml::Table, allowed: &str) -> Result<Vec<toml::Value>, Strin
                     "`step` = {step} does not lead from {start} to {stop} ({allowed})"
                 ));
             }
-            let n = ((stop - start) / step + 1e-9).floor() as usize + 1;
-            if n > MAX_TASKS {
+            let steps = ((stop - start) / step + 1e-9).floor();
+            if steps.is_nan() || steps >= MAX_TASKS as f64 {
                 return Err(format!("more than {MAX_TASKS} values"));
             }
+            let n = steps as usize + 1;
             out.extend((0..n).map(|i| start + step * i as f64));
         }
     }
@@ -499,6 +500,15 @@ impl Plan {
                 sf.slurm.cpus_per_task
             )));
         }
+        let o = &sf.slurm;
+        slurm::check_options(&slurm::SlurmOptions {
+            time: o.time.clone(),
+            mem: o.mem.clone(),
+            cpus_per_task: o.cpus_per_task,
+            partition: o.partition.clone(),
+            max_running: o.max_running,
+        })
+        .map_err(|e| schema(format!("[slurm]: {e}")))?;
         // The base scenario with the file's `set`, then `--set`.
         let mut overrides = Vec::new();
         let mut sets = Vec::new();
@@ -613,6 +623,7 @@ impl Plan {
                     index: t.index,
                     id: t.id.clone(),
                     values: t.values.clone(),
+                    seed: t.scenario.seed,
                 })
                 .collect(),
         }
@@ -722,6 +733,10 @@ pub struct TaskRecord {
     pub id: String,
     /// Axis values.
     pub values: Vec<toml::Value>,
+    /// The task's seed (from its resolved scenario, whether or not `seed` is an axis); a
+    /// string of digits, as any u64.
+    #[serde(with = "crate::scenario::seed_toml")]
+    pub seed: u64,
 }
 
 impl PlanRecord {
@@ -853,6 +868,15 @@ seed = "4..=6"
         assert!(e.contains("`a` is not an integer"), "{e}");
         let e = err(&format!("{head}drive.left = {{ start = 1, stop = 2 }}\n"));
         assert!(e.contains("`num` or `step` is missing"), "{e}");
+        let e = err(&format!(
+            "{head}drive.left = {{ start = 0.0, stop = 1e300, step = 1e-300 }}\n"
+        ));
+        assert!(e.contains("more than 100000 values"), "{e}");
+        let e = err(
+            &format!("{head}[slurm]\ntime = \"soon\"\n[axes]\nseed = [1]\n")
+                .replace("[axes]\n[slurm]", "[slurm]"),
+        );
+        assert!(e.contains("[slurm]: slurm time `soon`"), "{e}");
         let e = err(&format!("{head}drive.left = 3.0\n"));
         assert!(e.contains("3.0 is not a list of values"), "{e}");
         let e = err("scenario = \"i1_limit_cycle\"\nmetrics = [\"speed\"]\n[axes]\nseed = [1]\n");

@@ -34,27 +34,26 @@ pub fn shell_quote(s: &str) -> String {
     }
 }
 
-/// Slurm's `--array` list of `indices` (sorted, distinct): ranges `a-b` joined by commas.
-pub fn array_spec(indices: &[usize]) -> String {
-    let mut parts = Vec::new();
-    let mut i = 0;
-    while i < indices.len() {
-        let mut j = i;
-        while j + 1 < indices.len() && indices[j + 1] == indices[j] + 1 {
-            j += 1;
-        }
-        parts.push(if i == j {
-            indices[i].to_string()
-        } else {
-            format!("{}-{}", indices[i], indices[j])
-        });
-        i = j + 1;
+/// Checks what the array tasks ask for: the time limit, the memory and the partition name
+/// (errors name the value and the allowed forms).
+pub fn check_options(o: &SlurmOptions) -> Result<()> {
+    check_time(&o.time)?;
+    check_mem(&o.mem)?;
+    if !o
+        .partition
+        .bytes()
+        .all(|b| b.is_ascii_alphanumeric() || b"_-.,".contains(&b))
+    {
+        bail!(
+            "slurm partition `{}` is not a partition name (allowed: letters, digits, _ - . and , for a list)",
+            o.partition
+        );
     }
-    parts.join(",")
+    Ok(())
 }
 
 /// Checks a `--time` value: `M`, `M:S`, `H:M:S`, `D-H`, `D-H:M`, `D-H:M:S` (Slurm's forms).
-fn check_time(t: &str) -> Result<()> {
+pub fn check_time(t: &str) -> Result<()> {
     let (days, rest) = match t.split_once('-') {
         Some((d, r)) => (Some(d), r),
         None => (None, t),
@@ -72,7 +71,7 @@ fn check_time(t: &str) -> Result<()> {
 }
 
 /// Checks a `--mem` value: a whole number with an optional unit K, M, G, T.
-fn check_mem(m: &str) -> Result<()> {
+pub fn check_mem(m: &str) -> Result<()> {
     let digits = m.trim_end_matches(['K', 'M', 'G', 'T', 'k', 'm', 'g', 't']);
     if digits.is_empty()
         || !digits.bytes().all(|b| b.is_ascii_digit())
@@ -83,7 +82,9 @@ fn check_mem(m: &str) -> Result<()> {
     Ok(())
 }
 
-/// The text of `sweep.sbatch` for the array tasks `indices` of `plan`; `exe` is the `scpg`
+/// The text of an array script for the tasks `indices` of `plan`: array index k runs task
+/// `indices[k]` (a bash array in the script), so the array is `0-(n-1)` whatever the task
+/// indices, and no index exceeds Slurm's `MaxArraySize` unless n does. `exe` is the `scpg`
 /// executable, `file` the sweep file and `dir` the sweep folder (absolute paths: the tasks start
 /// in Slurm's working directory).
 pub fn script(
@@ -95,12 +96,19 @@ pub fn script(
     cli_set: &[String],
     o: &SlurmOptions,
 ) -> Result<String> {
-    check_time(&o.time)?;
-    check_mem(&o.mem)?;
+    check_options(o)?;
     if indices.is_empty() {
         bail!("no task to submit");
     }
-    let mut array = array_spec(indices);
+    let log_dir = dir.join("logs");
+    let logs = log_dir.display().to_string();
+    if logs.contains(|c: char| c.is_whitespace() || c == '%') {
+        bail!(
+            "the sweep folder {} has a space or % in its path, which `#SBATCH --output` cannot hold: choose another --out",
+            dir.display()
+        );
+    }
+    let mut array = format!("0-{}", indices.len() - 1);
     if o.max_running > 0 {
         array.push_str(&format!("%{}", o.max_running));
     }
@@ -122,14 +130,20 @@ pub fn script(
     if !o.partition.is_empty() {
         s.push_str(&format!("#SBATCH --partition={}\n", o.partition));
     }
-    s.push_str(&format!(
-        "#SBATCH --output={}\n",
-        dir.join("logs").join("slurm-%A_%a.log").display()
-    ));
+    s.push_str(&format!("#SBATCH --output={logs}/slurm-%A_%a.log\n"));
     s.push_str("set -eu\n");
+    s.push_str("# The sweep's task index of each array index.\n");
+    s.push_str("TASKS=(");
+    for (k, i) in indices.iter().enumerate() {
+        if k > 0 {
+            s.push(if k % 20 == 0 { '\n' } else { ' ' });
+        }
+        s.push_str(&i.to_string());
+    }
+    s.push_str(")\n");
     s.push_str("export RAYON_NUM_THREADS=\"${SLURM_CPUS_PER_TASK:-1}\"\n");
     let mut cmd = format!(
-        "exec {} sweep {} --out {} --task \"$SLURM_ARRAY_TASK_ID\" --threads \"${{SLURM_CPUS_PER_TASK:-1}}\"",
+        "exec {} sweep {} --out {} --task \"${{TASKS[$SLURM_ARRAY_TASK_ID]}}\" --threads \"${{SLURM_CPUS_PER_TASK:-1}}\"",
         q(exe),
         q(file),
         q(dir)
@@ -140,6 +154,23 @@ pub fn script(
     s.push_str(&cmd);
     s.push('\n');
     Ok(s)
+}
+
+/// Slurm's `MaxArraySize` (`scontrol show config`; 1001, Slurm's default, when it cannot be
+/// read): an array holds at most this many tasks (indices 0 to MaxArraySize − 1).
+pub fn max_array_size() -> usize {
+    Command::new("scontrol")
+        .args(["show", "config"])
+        .output()
+        .ok()
+        .and_then(|o| {
+            String::from_utf8_lossy(&o.stdout)
+                .lines()
+                .find(|l| l.trim_start().starts_with("MaxArraySize"))
+                .and_then(|l| l.split('=').nth(1))
+                .and_then(|v| v.trim().parse().ok())
+        })
+        .unwrap_or(1001)
 }
 
 /// Submit `script_path` with `sbatch --parsable`; returns the job id.
@@ -219,8 +250,6 @@ mod tests {
 
     #[test]
     fn array_specs_and_quoting() {
-        assert_eq!(array_spec(&[0, 1, 2, 5, 7, 8]), "0-2,5,7-8");
-        assert_eq!(array_spec(&[3]), "3");
         assert_eq!(shell_quote("drive.left=2.5"), "drive.left=2.5");
         assert_eq!(shell_quote("cpg.model=\"maths\""), "'cpg.model=\"maths\"'");
         assert_eq!(shell_quote("it's"), "'it'\\''s'");

@@ -33,6 +33,8 @@ pub struct TaskState {
     pub summary: Option<serde_json::Value>,
     /// Why it failed or is incomplete.
     pub error: Option<String>,
+    /// Its `summary.json` exists but could not be read: the folder must not be removed.
+    pub unreadable: bool,
 }
 
 /// Whether another process holds the task's lock (it is running the task now).
@@ -51,9 +53,22 @@ pub fn state(dir: &Path, id: &str) -> TaskState {
 
 /// The state from the folder, `running` telling whether a worker holds the lock.
 fn folder_state(dir: &Path, id: &str, running: bool) -> TaskState {
-    let summary = std::fs::read_to_string(task_dir(dir, id).join("summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
+    let path = task_dir(dir, id).join("summary.json");
+    let summary = match std::fs::read_to_string(&path) {
+        Ok(t) => serde_json::from_str::<serde_json::Value>(&t).ok(),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        // A summary that exists but cannot be read (a network file system's hiccup, a
+        // permission) says nothing about the run: the task is reported failed and its folder is
+        // never removed for it.
+        Err(e) => {
+            return TaskState {
+                status: TaskStatus::Failed,
+                summary: None,
+                error: Some(format!("cannot read {}: {e}", path.display())),
+                unreadable: true,
+            }
+        }
+    };
     let worker_error = std::fs::read_to_string(error_path(dir, id)).ok();
     let (status, error) = match (&summary, running) {
         (_, true) => (TaskStatus::Running, None),
@@ -89,6 +104,7 @@ fn folder_state(dir: &Path, id: &str, running: bool) -> TaskState {
         status,
         summary,
         error,
+        unreadable: false,
     }
 }
 
@@ -139,8 +155,14 @@ pub fn run(dir: &Path, task: &Task, base_file: &str, stop: &AtomicBool) -> Resul
             }
         }
     }
-    if folder_state(dir, &task.id, false).status == TaskStatus::Done {
+    let before = folder_state(dir, &task.id, false);
+    if before.status == TaskStatus::Done {
         return Ok(TaskOutcome::AlreadyDone);
+    }
+    if before.unreadable {
+        return Ok(TaskOutcome::Failed(
+            before.error.unwrap_or_default() + " (the folder is left as it is)",
+        ));
     }
     let td = task_dir(dir, &task.id);
     if td.exists() {
@@ -166,4 +188,46 @@ pub fn run(dir: &Path, task: &Task, base_file: &str, stop: &AtomicBool) -> Resul
     };
     drop(lock);
     Ok(outcome)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// While another holder has a task's lock, the task is `running`, a worker leaves it (and its
+    /// folder) alone, and once the lock is free it runs.
+    #[test]
+    fn a_locked_task_is_left_to_its_holder() {
+        let tmp = tempfile::tempdir().unwrap();
+        let plan = super::super::Plan::from_toml_str(
+            "scenario = \"s3_speed_direction\"\nmetrics = [\"frequency_hz\"]\n\
+             set = { cpg.model = \"maths\", duration_s = 1.0, analysis.heading_from_s = 0.5, \
+             drive.schedule = [], output = { plots = false, animation = false, viewer = false } }\n\
+             [axes]\nseed = [1]\n",
+            Path::new("t.toml"),
+            &[],
+        )
+        .unwrap();
+        let (dir, task) = (tmp.path(), &plan.tasks[0]);
+        std::fs::create_dir_all(dir.join("locks")).unwrap();
+        std::fs::create_dir_all(task_dir(dir, &task.id)).unwrap();
+        std::fs::write(task_dir(dir, &task.id).join("partial"), "x").unwrap();
+        let holder = File::create(lock_path(dir, &task.id)).unwrap();
+        holder.lock().unwrap();
+        assert_eq!(state(dir, &task.id).status, TaskStatus::Running);
+        let stop = AtomicBool::new(false);
+        assert_eq!(
+            run(dir, task, &plan.base_file, &stop).unwrap(),
+            TaskOutcome::RunningElsewhere
+        );
+        assert!(task_dir(dir, &task.id).join("partial").exists());
+        drop(holder);
+        assert_eq!(state(dir, &task.id).status, TaskStatus::Incomplete);
+        assert_eq!(
+            run(dir, task, &plan.base_file, &stop).unwrap(),
+            TaskOutcome::Done
+        );
+        assert_eq!(state(dir, &task.id).status, TaskStatus::Done);
+        assert!(!task_dir(dir, &task.id).join("partial").exists());
+    }
 }
