@@ -1,6 +1,7 @@
 //! Drawing helpers shared by the plots ([`crate::plots`]) and the animation ([`crate::anim`]):
 //! the embedded font, the colours, PNG encoding and the PNG + SVG pair writer, the world bounds
-//! of a run and their fit to a pixel area, and the robot's outline.
+//! of a run and their fit to a pixel area, the robot's outline, and the legend style (also the
+//! sweep figures', [`crate::sweep::plots`]).
 
 use crate::scenario::Scenario;
 use crate::sim::RunRecord;
@@ -37,6 +38,22 @@ pub const ZONE: RGBColor = RGBColor(120, 190, 235);
 
 fn pe<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("drawing: {e:?}")
+}
+
+/// Draw a chart's legend in the style of every figure (white box, grey border, 12 px labels) at
+/// `position`.
+pub fn legend<'a, DB: DrawingBackend + 'a, CT: plotters::coord::CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> Result<()> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.3))
+        .label_font(("sans-serif", 12))
+        .position(position)
+        .draw()
+        .map_err(pe)
 }
 
 /// Encode an RGB buffer as PNG bytes.

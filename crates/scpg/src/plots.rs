@@ -97,14 +97,7 @@ pub fn line_chart<DB: DrawingBackend>(
         }
     }
     if any_label {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.3))
-            .label_font(("sans-serif", 12))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(pe)?;
+        crate::draw::legend(&mut chart, SeriesLabelPosition::UpperRight)?;
     }
     Ok(())
 }
@@ -343,14 +336,7 @@ fn trajectory<DB: DrawingBackend>(
         .map_err(pe)?
         .label("start (COM)")
         .legend(|(x, y)| Circle::new((x + 8, y), 4, BLACK.filled()));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.3))
-        .label_font(("sans-serif", 12))
-        .position(SeriesLabelPosition::UpperLeft)
-        .draw()
-        .map_err(pe)?;
+    crate::draw::legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
     Ok(())
 }
 

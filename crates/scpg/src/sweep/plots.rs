@@ -574,14 +574,7 @@ where
         }
     }
     if any_label {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK.mix(0.3))
-            .label_font(("sans-serif", 12))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(pe)?;
+        crate::draw::legend(&mut chart, SeriesLabelPosition::UpperRight)?;
     }
     Ok(())
 }
