@@ -5,10 +5,10 @@ use crate::{install_stop_handler, say, SweepAction, SweepArgs};
 use anyhow::{bail, Context, Result};
 use scpg::sweep::collect::{self, counts};
 use scpg::sweep::local::{self, LocalOptions, Workers};
-use scpg::sweep::slurm::{self, SlurmOptions};
+use scpg::sweep::slurm;
 use scpg::sweep::table::TaskStatus;
 use scpg::sweep::task::{self, TaskOutcome};
-use scpg::sweep::{describe_values, Plan, PlanRecord};
+use scpg::sweep::{describe_values, Plan, PlanRecord, SlurmSection};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -42,7 +42,7 @@ pub fn main(a: SweepArgs) -> Result<i32> {
     }
     // What Slurm is asked for is checked before the folder is made.
     let slurm_opts = (a.engine == "slurm")
-        .then(|| -> Result<SlurmOptions> {
+        .then(|| -> Result<SlurmSection> {
             let o = slurm_options(&plan, &a);
             slurm::check_options(&o)?;
             Ok(o)
@@ -57,8 +57,8 @@ pub fn main(a: SweepArgs) -> Result<i32> {
 }
 
 /// The sweep file's `[slurm]` with the flags on top.
-fn slurm_options(plan: &Plan, a: &SweepArgs) -> SlurmOptions {
-    SlurmOptions {
+fn slurm_options(plan: &Plan, a: &SweepArgs) -> SlurmSection {
+    SlurmSection {
         time: a.time.clone().unwrap_or_else(|| plan.slurm.time.clone()),
         mem: a.mem.clone().unwrap_or_else(|| plan.slurm.mem.clone()),
         cpus_per_task: a.cpus_per_task.unwrap_or(plan.slurm.cpus_per_task).max(1),
@@ -161,8 +161,8 @@ fn run_task(plan: &Plan, dir: &Path, i: usize, threads: Option<usize>) -> Result
 fn local_engine(plan: &Plan, dir: &Path, a: &SweepArgs) -> Result<i32> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     // Sized to what is left to run, so a resumed sweep of few tasks gives them the cores.
-    let left = local::todo(plan, dir).0.len();
-    let (jobs, threads) = local::default_jobs_threads(cores, left, a.jobs);
+    let pending = local::todo(plan, dir);
+    let (jobs, threads) = local::default_jobs_threads(cores, pending.0.len(), a.jobs);
     let threads = a.threads.unwrap_or(threads);
     let opts = LocalOptions {
         exe: std::env::current_exe().context("finding the scpg executable")?,
@@ -192,7 +192,7 @@ fn local_engine(plan: &Plan, dir: &Path, a: &SweepArgs) -> Result<i32> {
         plan.tasks.len(),
         dir.display()
     );
-    let r = local::run_pool(plan, dir, &opts, &stop, &workers)?;
+    let r = local::run_pool(plan, dir, pending, &opts, &stop, &workers)?;
     let c = collect::collect(dir)?;
     say(format_args!(
         "sweep {}: {} done now, {} finished before, {} failed, {} stopped, {} run elsewhere",
@@ -217,7 +217,7 @@ fn slurm_engine(
     file: &Path,
     dir: &Path,
     a: &SweepArgs,
-    o: &SlurmOptions,
+    o: &SlurmSection,
 ) -> Result<i32> {
     let (todo, done, elsewhere) = local::todo(plan, dir);
     if todo.is_empty() {

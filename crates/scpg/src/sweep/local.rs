@@ -122,17 +122,19 @@ pub fn todo(plan: &Plan, dir: &Path) -> (Vec<usize>, usize, usize) {
     (todo, done, elsewhere)
 }
 
-/// Run every task of `plan` that has not finished into the sweep folder `dir` with a pool of
-/// `opts.jobs` workers. `stop` (set by the caller's signal handler) stops launching; the handler
-/// itself forwards the signal to `workers` ([`stop_workers`]).
+/// Run the tasks `pending` = [`todo()`]`(plan, dir)` (to run, done, running elsewhere) of `plan`
+/// into the sweep folder `dir` with a pool of `opts.jobs` workers. `stop` (set by the caller's
+/// signal handler) stops launching; the handler itself forwards the signal to `workers`
+/// ([`stop_workers`]).
 pub fn run_pool(
     plan: &Plan,
     dir: &Path,
+    pending: (Vec<usize>, usize, usize),
     opts: &LocalOptions,
     stop: &AtomicBool,
     workers: &Workers,
 ) -> Result<PoolReport> {
-    let (todo, skipped, elsewhere) = todo(plan, dir);
+    let (todo, skipped, elsewhere) = pending;
     let mut report = PoolReport {
         skipped,
         elsewhere,

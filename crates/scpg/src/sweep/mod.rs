@@ -102,7 +102,8 @@ pub enum Mode {
     Zip,
 }
 
-/// `[slurm]` of a sweep file: what each array task asks for (flags of `scpg sweep` win).
+/// `[slurm]` of a sweep file: what each array task asks for (`scpg sweep`'s flags replace its
+/// values; [`slurm::check_options`] checks them).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SlurmSection {
@@ -149,8 +150,8 @@ struct SweepFile {
     slurm: SlurmSection,
 }
 
-/// One axis: a scenario key and its values.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// One axis: a scenario key and its values (also as recorded in `sweep.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Axis {
     /// Dotted scenario key (`drive.left`, `cpg.neurons_per_ensemble`, `seed`).
     pub key: String,
@@ -500,15 +501,7 @@ impl Plan {
                 sf.slurm.cpus_per_task
             )));
         }
-        let o = &sf.slurm;
-        slurm::check_options(&slurm::SlurmOptions {
-            time: o.time.clone(),
-            mem: o.mem.clone(),
-            cpus_per_task: o.cpus_per_task,
-            partition: o.partition.clone(),
-            max_running: o.max_running,
-        })
-        .map_err(|e| schema(format!("[slurm]: {e}")))?;
+        slurm::check_options(&sf.slurm).map_err(|e| schema(format!("[slurm]: {e}")))?;
         // The base scenario with the file's `set`, then `--set`.
         let mut overrides = Vec::new();
         let mut sets = Vec::new();
@@ -699,29 +692,11 @@ pub struct PlanRecord {
     /// The overrides of the base (file `set`, then `--set`).
     pub overrides: Vec<String>,
     /// The axes.
-    pub axes: Vec<AxisRecord>,
+    pub axes: Vec<Axis>,
     /// Metric paths.
     pub metrics: Vec<String>,
     /// The tasks.
     pub tasks: Vec<TaskRecord>,
-}
-
-/// An axis in `sweep.json`.
-pub type AxisRecord = Axis;
-
-impl<'de> Deserialize<'de> for Axis {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        #[derive(Deserialize)]
-        struct A {
-            key: String,
-            values: Vec<toml::Value>,
-        }
-        let a = A::deserialize(d)?;
-        Ok(Axis {
-            key: a.key,
-            values: a.values,
-        })
-    }
 }
 
 /// A task in `sweep.json`.

@@ -2,25 +2,10 @@
 //! array task per unfinished task of the sweep, each running `scpg sweep FILE --task
 //! $SLURM_ARRAY_TASK_ID` (the worker the local pool runs too); `squeue` for what is queued.
 
-use super::Plan;
+use super::{Plan, SlurmSection};
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 use std::process::Command;
-
-/// What the array tasks ask for (the sweep file's `[slurm]`, with flags on top).
-#[derive(Debug, Clone)]
-pub struct SlurmOptions {
-    /// `--time` per task.
-    pub time: String,
-    /// `--mem` per task.
-    pub mem: String,
-    /// `--cpus-per-task` (the task's threads).
-    pub cpus_per_task: usize,
-    /// `--partition`; empty: the default.
-    pub partition: String,
-    /// Most array tasks at once (`%N`); 0: no limit.
-    pub max_running: usize,
-}
 
 /// Quote `s` for a POSIX shell.
 pub fn shell_quote(s: &str) -> String {
@@ -36,7 +21,7 @@ pub fn shell_quote(s: &str) -> String {
 
 /// Checks what the array tasks ask for: the time limit, the memory and the partition name
 /// (errors name the value and the allowed forms).
-pub fn check_options(o: &SlurmOptions) -> Result<()> {
+pub fn check_options(o: &SlurmSection) -> Result<()> {
     check_time(&o.time)?;
     check_mem(&o.mem)?;
     if !o
@@ -94,7 +79,7 @@ pub fn script(
     file: &Path,
     dir: &Path,
     cli_set: &[String],
-    o: &SlurmOptions,
+    o: &SlurmSection,
 ) -> Result<String> {
     check_options(o)?;
     if indices.is_empty() {

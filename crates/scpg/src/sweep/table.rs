@@ -1,7 +1,6 @@
 //! The results table of a sweep: one row per task (axis values, seed, metrics, status), read
 //! from the task folders, written as `results.csv` and `results.jsonl`.
 
-use serde::Serialize;
 use std::fmt;
 
 /// One value of an axis: a number (plotted on a numeric axis) or anything else (a category,
@@ -44,8 +43,7 @@ impl fmt::Display for AxisValue {
 }
 
 /// Where a task stands, from its folder.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TaskStatus {
     /// The run finished and every file is whole (`complete: true`).
     Done,
