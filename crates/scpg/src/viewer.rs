@@ -106,13 +106,9 @@ pub fn data(rec: &RunRecord, scn: &Scenario, s: &Summary, live: bool) -> Value {
             rec.dt_s
         };
         let min_k = (MIN_FRAME_DT_S / frame_dt.max(1e-12)).ceil().max(1.0) as usize;
-        let (k, fidx) = strided(n, MAX_FRAMES);
-        let k = k.max(min_k);
-        let fidx: Vec<usize> = if k == 1 {
-            fidx
-        } else {
-            (0..n).step_by(k).collect()
-        };
+        // At most MAX_FRAMES frames, at least MIN_FRAME_DT_S apart.
+        let k = strided(n, MAX_FRAMES).0.max(min_k);
+        let fidx: Vec<usize> = (0..n).step_by(k).collect();
         let frames: Vec<Value> = fidx
             .iter()
             .map(|&f| series(b.shape[f].iter().flat_map(|p| [p[0], p[1], p[2]])))

@@ -283,26 +283,8 @@ fn get_as(addr: &str, path: &str, host: &str) -> (u16, Vec<u8>) {
 #[test]
 fn scpg_view_serves_the_same_page_on_loopback_only() {
     let dir = &run();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_scpg"))
-        .arg("view")
-        .arg(dir)
-        .args(["--port", "0"])
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let url = line
-        .split_whitespace()
-        .find(|w| w.starts_with("http://"))
-        .unwrap_or_else(|| panic!("{line}"))
-        .to_string();
-    let addr = url
-        .trim_start_matches("http://")
-        .trim_end_matches('/')
-        .to_string();
+    let (mut child, addr) = serve(dir);
+    let url = format!("http://{addr}/");
     assert!(addr.starts_with("127.0.0.1:"), "{url}");
     let page = std::fs::read(dir.join("viewer.html")).unwrap();
     assert_eq!(get(&addr, "/"), (200, page.clone()));
