@@ -274,6 +274,34 @@ pub fn execute(
     stop: &AtomicBool,
     progress: &mut dyn Progress,
 ) -> Result<RunReport> {
+    execute_with(scn, file, dir, stop, progress, None)
+}
+
+/// A live run (`scpg live`) of `scn` into `dir`: [`execute`] with the loop steered by `driver`
+/// ([`sim::run_live`]). It ends at the driver's stop (`stopped`, a complete run), the stop flag,
+/// an error, or `duration_s`; the folder then holds what was simulated since the start or the
+/// last reset, with the summary's `live` (the pacing and every command applied). The scenario's
+/// sub-runs (the unperturbed reference, the maths reference, the neuron-count sweep) are not
+/// run: they compare against a run that the user's commands did not steer.
+pub fn execute_live(
+    scn: &Scenario,
+    file: &str,
+    dir: &Path,
+    stop: &AtomicBool,
+    progress: &mut dyn Progress,
+    driver: &mut dyn sim::LiveDriver,
+) -> Result<RunReport> {
+    execute_with(scn, file, dir, stop, progress, Some(driver))
+}
+
+fn execute_with(
+    scn: &Scenario,
+    file: &str,
+    dir: &Path,
+    stop: &AtomicBool,
+    progress: &mut dyn Progress,
+    mut live: Option<&mut dyn sim::LiveDriver>,
+) -> Result<RunReport> {
     prepare_dir(dir)?;
     let resolved = scn.resolved_toml(file)?;
     write_bytes(
@@ -288,15 +316,26 @@ pub fn execute(
     // The time series go to disk as the loop runs; the record keeps at most
     // RECORD_MAX_SAMPLES samples (docs/scenarios.md, `[output]`).
     let mut series = TimeseriesStream::new(dir, scn.dt_s, scn.output.sample_dt_s);
-    let run = sim::run_streamed(
-        scn,
-        file,
-        true,
-        stop,
-        progress,
-        Some(&mut series),
-        sim::RECORD_MAX_SAMPLES,
-    );
+    let run = match live.as_deref_mut() {
+        Some(driver) => sim::run_live(
+            scn,
+            file,
+            stop,
+            progress,
+            &mut series,
+            driver,
+            sim::RECORD_MAX_SAMPLES,
+        ),
+        None => sim::run_streamed(
+            scn,
+            file,
+            true,
+            stop,
+            progress,
+            Some(&mut series),
+            sim::RECORD_MAX_SAMPLES,
+        ),
+    };
     let outcome = match run {
         Ok(o) => o,
         Err(e) => {
@@ -310,7 +349,9 @@ pub fn execute(
     };
     let mut summary = summary::summarize(&outcome, scn);
     let mut reason = outcome.stop_reason.clone();
-    if !scn.perturbation.is_empty() && reason.is_finished() {
+    summary.live = live.as_ref().map(|d| d.live_summary());
+    let batch = live.is_none();
+    if batch && !scn.perturbation.is_empty() && reason.is_finished() {
         let run = "reference run (unperturbed)";
         match sub_run(run, sim::run_with(scn, file, false, stop, &mut NoProgress)) {
             Ok(reference) if reference.complete => {
@@ -321,7 +362,7 @@ pub fn execute(
             Err(r) => reason = r,
         }
     }
-    if scn.analysis.maths_reference && reason.is_finished() {
+    if batch && scn.analysis.maths_reference && reason.is_finished() {
         let run = "maths reference run";
         match sub_run(run, sim::run(&maths_twin(scn), file, stop, &mut NoProgress)) {
             Ok(reference) if reference.complete => {
@@ -335,7 +376,7 @@ pub fn execute(
             Err(r) => reason = r,
         }
     }
-    if !scn.sweep.neurons_per_ensemble.is_empty() && reason.is_finished() {
+    if batch && !scn.sweep.neurons_per_ensemble.is_empty() && reason.is_finished() {
         let (entries, r) = sweep(scn, file, stop, progress);
         summary.sweep = entries;
         if let Some(r) = r {

@@ -89,6 +89,11 @@ impl HeadingController {
         self.target_rad
     }
 
+    /// Set the target heading (rad) from the next command on (a live run's dial).
+    pub fn set_target_rad(&mut self, target_rad: f64) {
+        self.target_rad = target_rad;
+    }
+
     /// Drives to command at time t (s) given the baseline (scheduled) drives, eqs. 14–15 + clamp.
     /// Before `start_s` the baseline passes through (clamped only if `enabled`).
     pub fn command(&self, baseline: Drives, t_s: f64, enabled: bool) -> Drives {

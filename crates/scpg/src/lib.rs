@@ -23,6 +23,7 @@ pub mod app;
 pub mod builtin;
 pub mod control;
 pub mod draw;
+pub mod live;
 pub mod output;
 pub mod plots;
 pub mod scenario;

@@ -57,6 +57,27 @@ enum Command {
         #[arg(long, default_value_t = 8350)]
         port: u16,
     },
+    /// Run a scenario live: paced to real time (× --speed), shown and steered in the browser
+    /// (drives, heading controller, water zones, pause, reset); stop writes a run folder.
+    Live {
+        /// Scenario file or built-in name (default: s5_barrier_adaptive).
+        scenario: Option<String>,
+        /// Override any key, as for `run` (repeatable).
+        #[arg(long = "set", value_name = "KEY.PATH=VALUE")]
+        set: Vec<String>,
+        /// Simulated seconds per wall second (0.1 to 20).
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+        /// Port on 127.0.0.1 (0: any free port).
+        #[arg(long, default_value_t = 8351)]
+        port: u16,
+        /// Longest the live run may go on (simulated s; = --set duration_s=...).
+        #[arg(long, value_name = "S", default_value_t = 600.0)]
+        max_seconds: f64,
+        /// Run folder written at the stop (default: runs/<scenario>-live-<UTC timestamp>).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+    },
     /// Run a parameter sweep (a sweep file, see docs/sweeps.md) on all cores or on Slurm;
     /// `scpg sweep status DIR`, `scpg sweep collect DIR`.
     Sweep(SweepArgs),
@@ -342,9 +363,72 @@ fn run_cmd(
     }
 }
 
+/// `scpg live`: the scenario run live into a run folder, served on 127.0.0.1.
+fn live_cmd(
+    scenario: Option<String>,
+    set: Vec<String>,
+    opts: scpg::live::LiveOptions,
+    max_seconds: f64,
+    out: Option<PathBuf>,
+) -> Result<i32> {
+    let name = scenario.unwrap_or_else(|| builtin::DEFAULT.to_string());
+    let mut set = set;
+    set.push(format!("duration_s={max_seconds}"));
+    let (scn, file) = load(&name, &set)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    install_stop_handler(stop.clone())?;
+    let dir = out
+        .unwrap_or_else(|| app::default_run_dir(Path::new("runs"), &format!("{}-live", scn.name)));
+    let report = scpg::live::live(&scn, &file, &dir, &opts, stop, |url| {
+        say(format_args!(
+            "live: {} at {url} (the swim starts when the page connects; stop in the page or Ctrl-C; the run folder will be {})",
+            scn.name,
+            dir.display()
+        ))
+    })?;
+    let s = &report.summary;
+    say(format_args!(
+        "{}: live run {} ({:.2} s simulated, {} commands) -> {}",
+        s.scenario,
+        s.stop_reason,
+        s.simulated_s,
+        s.live.as_ref().map_or(0, |l| l.commands.len()),
+        report.dir.display()
+    ));
+    match &s.stop_reason {
+        StopReason::Finished | StopReason::Stopped => Ok(0),
+        StopReason::Interrupted => Ok(130),
+        reason => bail!("live run stopped: {reason} (the run folder holds what was recorded)"),
+    }
+}
+
 fn main() {
     let cli = Cli::parse();
     let code = match cli.command {
+        Command::Live {
+            scenario,
+            set,
+            speed,
+            port,
+            max_seconds,
+            out,
+        } => match live_cmd(
+            scenario,
+            set,
+            scpg::live::LiveOptions { port, speed },
+            max_seconds,
+            out,
+        ) {
+            Ok(c) => c,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                if e.downcast_ref::<scpg::ScenarioError>().is_some() {
+                    2
+                } else {
+                    1
+                }
+            }
+        },
         Command::View { dir, port } => match scpg::serve::view(&dir, port, |url| {
             say(format_args!(
                 "serving {} at {url} (Ctrl-C to stop)",

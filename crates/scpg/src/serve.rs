@@ -99,7 +99,10 @@ async fn file(s: &Served, name: &str) -> Response {
 
 /// Requests must name this server by a loopback host (`127.0.0.1:<port>` or `localhost:<port>`):
 /// a page elsewhere that rebinds its own host name to 127.0.0.1 gets 403, not the run's files.
-async fn loopback_host(req: axum::extract::Request, next: axum::middleware::Next) -> Response {
+pub(crate) async fn loopback_host(
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
     let host = req
         .headers()
         .get(header::HOST)

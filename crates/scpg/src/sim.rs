@@ -69,7 +69,8 @@ impl fmt::Display for LoopPart {
 
 /// Why a run ended (the closed loop's, or the whole run folder's in the summary). Shown (and
 /// written to `summary.json`) as `finished`, `interrupted`, `running`,
-/// `error: <part> at step <k> (t = <t> s): <message>`, `error: build: <message>`,
+/// `stopped` (a live run ended by its user), `error: <part> at step <k> (t = <t> s): <message>`,
+/// `error: build: <message>`,
 /// `error: writing <file>: <message>` or `error: <sub-run>: <its reason without "error: ">`.
 #[derive(Debug, Clone, PartialEq)]
 pub enum StopReason {
@@ -77,6 +78,9 @@ pub enum StopReason {
     Finished,
     /// The stop flag (Ctrl-C, SIGTERM, SIGHUP) ended the loop between steps or the build.
     Interrupted,
+    /// A live run (`scpg live`) ended by its user's stop: everything simulated is recorded, and
+    /// the run counts as finished (a live run has no scheduled end before `duration_s`).
+    Stopped,
     /// The run has started and not ended: the summary a run folder holds while it runs (a
     /// folder left so was killed before it could write its final summary).
     Running,
@@ -119,6 +123,7 @@ impl fmt::Display for StopReason {
         match self {
             StopReason::Finished => f.write_str("finished"),
             StopReason::Interrupted => f.write_str("interrupted"),
+            StopReason::Stopped => f.write_str("stopped"),
             StopReason::Running => f.write_str("running"),
             StopReason::BuildFailed { message } => write!(f, "error: build: {message}"),
             StopReason::WriteFailed { file, message } => {
@@ -143,9 +148,9 @@ impl fmt::Display for StopReason {
 }
 
 impl StopReason {
-    /// True only for [`StopReason::Finished`].
+    /// True for [`StopReason::Finished`] and a live run's [`StopReason::Stopped`].
     pub fn is_finished(&self) -> bool {
-        matches!(self, StopReason::Finished)
+        matches!(self, StopReason::Finished | StopReason::Stopped)
     }
 }
 
@@ -306,6 +311,9 @@ pub trait StepSink {
         scheduled: Drives,
         body: Option<(&Sensors, f64)>,
     );
+    /// Forget every step so far: a live run was reset to t = 0 s, and [`StepSink::start`]
+    /// follows. Sinks of runs that are never reset need not implement it.
+    fn restart(&mut self) {}
 }
 
 /// Everything a run produced.
@@ -600,9 +608,15 @@ pub fn run_streamed(
         r => r?,
     };
     let build_s = t_build.elapsed().as_secs_f64();
-    let (neurons_total, backend) = (built.neurons_total, built.backend);
     let n_steps = scn.n_steps();
-    let mut lp = ClosedLoop::new(scn, built, n_steps, sink, max_record_samples);
+    let mut sink = sink;
+    // A reborrow of the sink for one call (the trait object's lifetime shortened to it).
+    macro_rules! sink {
+        () => {
+            sink.as_mut().map(|s| &mut **s as &mut dyn StepSink)
+        };
+    }
+    let mut lp = ClosedLoop::new(scn, built, n_steps, sink!(), max_record_samples);
 
     progress.begin("simulate", n_steps as u64);
     let t_run = Instant::now();
@@ -615,7 +629,7 @@ pub fn run_streamed(
             stop_reason = StopReason::Interrupted;
             break;
         }
-        if let Err(reason) = lp.step(k) {
+        if let Err(reason) = lp.step(k, sink!()) {
             stop_reason = reason;
             break;
         }
@@ -631,25 +645,222 @@ pub fn run_streamed(
     progress.update(steps, Some(steps as f64 * scn.dt_s));
     progress.end();
     let run_s = t_run.elapsed().as_secs_f64();
-    Ok(RunOutcome {
-        backend_report: lp.brain.backend_report(),
-        record: RunRecord {
-            dt_s: scn.dt_s * lp.record_every as f64,
-            record_every_steps: lp.record_every,
-            trace: lp.trace,
-            scheduled: lp.scheduled,
-            body: lp.body_rec,
-            spikes: spikes.record,
-            params: lp.params,
-        },
-        build_s,
-        run_s,
-        steps,
-        neurons_total,
-        backend,
-        complete: steps as usize == n_steps,
-        stop_reason,
-    })
+    Ok(lp.outcome(spikes, build_s, run_s, steps, stop_reason))
+}
+
+/// What a live driver ([`LiveDriver`]) asks of the loop before a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Steering {
+    /// Take the step.
+    Continue,
+    /// End the run here ([`StopReason::Stopped`]).
+    Stop,
+    /// Back to t = 0 s: the brain and the body are built anew from the scenario (same seed),
+    /// the record and the sinks start over ([`StepSink::restart`]).
+    Reset,
+}
+
+/// The loop's settings a live driver may change between two steps ([`LiveDriver::before_step`]).
+/// A run that no driver steers keeps the scenario's: the drive schedule, `control.enabled`,
+/// `control.target_heading_deg`, `water`.
+pub struct LiveControls<'l, 'a> {
+    lp: &'l mut ClosedLoop<'a>,
+    /// Steps taken since the (re)start.
+    steps: usize,
+}
+
+impl LiveControls<'_, '_> {
+    /// Simulated time at the start of the next step (s).
+    pub fn time_s(&self) -> f64 {
+        self.steps as f64 * self.lp.scn.dt_s
+    }
+    /// Steps taken since the (re)start.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+    /// Total neurons of the brain (0 for the maths model).
+    pub fn neurons_total(&self) -> usize {
+        self.lp.neurons_total
+    }
+    /// The parameters the CPG was built from.
+    pub fn params(&self) -> &CpgParams {
+        &self.lp.params
+    }
+    /// The drives that replace the schedule's, `None` while the schedule is followed.
+    pub fn drives_override(&self) -> Option<Drives> {
+        self.lp.drives_override
+    }
+    /// Replace the schedule's drives by `d` from the next step on (`None`: follow the schedule
+    /// again). The controller still corrects them when it is on. The caller bounds them
+    /// ([`LiveControls::drive_range`]).
+    pub fn set_drives_override(&mut self, d: Option<Drives>) {
+        self.lp.drives_override = d;
+    }
+    /// The drive range of the CPG's drive map [d_low, d_high] (the controller's clamp).
+    pub fn drive_range(&self) -> (f64, f64) {
+        (self.lp.params.drive.d_low, self.lp.params.drive.d_high)
+    }
+    /// Whether the heading controller corrects the drives.
+    pub fn controller_enabled(&self) -> bool {
+        self.lp.controller_enabled
+    }
+    /// Switch the heading controller on or off (its yaw window keeps filling either way).
+    pub fn set_controller_enabled(&mut self, on: bool) {
+        self.lp.controller_enabled = on;
+    }
+    /// The controller's target heading (rad).
+    pub fn target_heading_rad(&self) -> f64 {
+        self.lp.ctl.target_rad()
+    }
+    /// Set the controller's target heading (rad).
+    pub fn set_target_heading_rad(&mut self, target_rad: f64) {
+        self.lp.ctl.set_target_rad(target_rad);
+    }
+    /// R_z: the head yaw averaged over the controller's window (rad).
+    pub fn averaged_yaw_rad(&self) -> f64 {
+        self.lp.ctl.averaged_yaw_rad()
+    }
+    /// The water the body swims in (`None` for the isolated CPG).
+    pub fn water(&self) -> Option<&swim::WaterField> {
+        self.lp.body.as_ref().map(|b| b.water())
+    }
+    /// Replace the water field from the next step on; an invalid field (or a run without a
+    /// body) is refused, saying why, and the water stays as it was.
+    pub fn set_water(&mut self, water: swim::WaterField) -> Result<(), String> {
+        match self.lp.body.as_mut() {
+            Some(b) => b.set_water(water).map_err(|e| e.to_string()),
+            None => Err("the isolated CPG (body.enabled = false) has no water".into()),
+        }
+    }
+}
+
+/// Steers a live run ([`run_live`]): sees every step (as a [`StepSink`]), changes the loop's
+/// settings before each step, paces the loop to the wall clock, and ends or resets it.
+pub trait LiveDriver: StepSink {
+    /// Before each step: apply what the user asked, wait as long as the pacing (or a pause)
+    /// requires, and say whether to go on.
+    fn before_step(&mut self, controls: &mut LiveControls<'_, '_>) -> Steering;
+    /// Spikes of the raster population (`output.raster_oscillator`, its first
+    /// `output.raster_neurons` neurons) since the last call: (neuron, time (s)).
+    fn spikes(&mut self, _spikes: &[(u32, f64)]) {}
+    /// The pacing and the commands applied since the start or the last reset (the summary's
+    /// `live`).
+    fn live_summary(&self) -> crate::summary::LiveSummary;
+}
+
+/// Both sinks of a live run, in turn: the run folder's stream and the driver.
+struct Tee<'x> {
+    series: &'x mut dyn StepSink,
+    driver: &'x mut dyn LiveDriver,
+}
+
+impl StepSink for Tee<'_> {
+    fn start(&mut self, n_osc: usize, n_joints: usize, body: Option<(&RobotModel, &Sensors)>) {
+        self.series.start(n_osc, n_joints, body);
+        self.driver.start(n_osc, n_joints, body);
+    }
+    fn step(
+        &mut self,
+        k: usize,
+        out: &CpgOutput,
+        drives: Drives,
+        scheduled: Drives,
+        body: Option<(&Sensors, f64)>,
+    ) {
+        self.series.step(k, out, drives, scheduled, body);
+        self.driver.step(k, out, drives, scheduled, body);
+    }
+    fn restart(&mut self) {
+        self.series.restart();
+        self.driver.restart();
+    }
+}
+
+/// Steps between two spike collections of a live run (the raster streams at 50 Hz of
+/// simulated time at dt = 1 ms).
+const LIVE_SPIKE_EVERY_STEPS: usize = 20;
+
+/// A live run (`scpg live`): the closed loop of [`run_streamed`], steered step by step by
+/// `driver` (drives, controller, water, pacing, pause), until the driver stops it
+/// ([`StopReason::Stopped`]), the stop flag ([`StopReason::Interrupted`]), an error, or
+/// `duration_s` ([`StopReason::Finished`]). A [`Steering::Reset`] builds the brain and the body
+/// anew and starts the record and both sinks over: the outcome is of the run since the last
+/// reset.
+pub fn run_live(
+    scn: &Scenario,
+    file: &str,
+    stop: &AtomicBool,
+    progress: &mut dyn Progress,
+    series: &mut dyn StepSink,
+    driver: &mut dyn LiveDriver,
+    max_record_samples: usize,
+) -> Result<RunOutcome, SimError> {
+    let n_steps = scn.n_steps();
+    loop {
+        let t_build = Instant::now();
+        let built = match build_run(scn, file, true, stop, progress) {
+            Err(SimError::Cancelled) => {
+                progress.end();
+                let mut out = RunOutcome::empty(scn, file, StopReason::Interrupted)?;
+                out.build_s = t_build.elapsed().as_secs_f64();
+                return Ok(out);
+            }
+            r => r?,
+        };
+        let build_s = t_build.elapsed().as_secs_f64();
+        let mut tee = Tee {
+            series: &mut *series,
+            driver: &mut *driver,
+        };
+        let mut lp = ClosedLoop::new(scn, built, n_steps, Some(&mut tee), max_record_samples);
+        let mut spikes = SpikeCollector::new(scn, lp.record_every);
+        let t_run = Instant::now();
+        let mut stop_reason = StopReason::Finished;
+        let mut steps = 0usize;
+        let mut reset = false;
+        while steps < n_steps {
+            if stop.load(Ordering::Relaxed) {
+                stop_reason = StopReason::Interrupted;
+                break;
+            }
+            let mut controls = LiveControls { lp: &mut lp, steps };
+            match tee.driver.before_step(&mut controls) {
+                Steering::Continue => {}
+                Steering::Stop => {
+                    stop_reason = StopReason::Stopped;
+                    break;
+                }
+                Steering::Reset => {
+                    reset = true;
+                    break;
+                }
+            }
+            if stop.load(Ordering::Relaxed) {
+                stop_reason = StopReason::Interrupted;
+                break;
+            }
+            if let Err(reason) = lp.step(steps, Some(&mut tee)) {
+                stop_reason = reason;
+                break;
+            }
+            steps += 1;
+            if steps.is_multiple_of(LIVE_SPIKE_EVERY_STEPS) {
+                let new = spikes.collect(lp.brain.as_mut(), steps as u64);
+                tee.driver.spikes(&new);
+            }
+        }
+        if reset {
+            tee.restart();
+            continue;
+        }
+        let new = spikes.collect(lp.brain.as_mut(), steps as u64);
+        tee.driver.spikes(&new);
+        let run_s = t_run.elapsed().as_secs_f64();
+        let mut out = lp.outcome(spikes, build_s, run_s, steps as u64, stop_reason);
+        // Ended by its user, the run is complete: there was no other end to reach.
+        out.complete = out.stop_reason.is_finished();
+        return Ok(out);
+    }
 }
 
 /// What [`build_run`] prepares: the parameters, the drive schedule, the brain and the body.
@@ -803,11 +1014,17 @@ impl BodyRecord {
 }
 
 /// The loop's state: brain, body, controller, and what they have recorded.
-struct ClosedLoop<'a, 's> {
+struct ClosedLoop<'a> {
     scn: &'a Scenario,
     params: CpgParams,
     schedule: DriveSchedule,
+    /// Drives that replace the schedule's (a live run's sliders); `None` in a batch run.
+    drives_override: Option<Drives>,
+    /// Whether the controller corrects the drives: `control.enabled`, or a live run's switch.
+    controller_enabled: bool,
     brain: Box<dyn Brain>,
+    neurons_total: usize,
+    backend: CpgBackend,
     body: Option<Body>,
     ctl: HeadingController,
     /// Record a shape sample every this many steps.
@@ -817,16 +1034,15 @@ struct ClosedLoop<'a, 's> {
     trace: Trace,
     scheduled: Vec<Drives>,
     body_rec: Option<BodyRecord>,
-    /// Gets every step (the streamed time series).
-    sink: Option<&'s mut dyn StepSink>,
 }
 
-impl<'a, 's> ClosedLoop<'a, 's> {
+impl<'a> ClosedLoop<'a> {
+    /// The loop of `built`, sized for `n_steps`; `sink` gets its start (the t = 0 state).
     fn new(
         scn: &'a Scenario,
         built: BuiltRun,
         n_steps: usize,
-        mut sink: Option<&'s mut dyn StepSink>,
+        sink: Option<&mut dyn StepSink>,
         max_record_samples: usize,
     ) -> Self {
         let params = built.params;
@@ -843,7 +1059,7 @@ impl<'a, 's> ClosedLoop<'a, 's> {
             .body
             .as_ref()
             .map(|b| BodyRecord::start(&built.model, b, samples));
-        if let Some(s) = sink.as_deref_mut() {
+        if let Some(s) = sink {
             s.start(
                 params.n_oscillators(),
                 params.n_joints(),
@@ -865,7 +1081,11 @@ impl<'a, 's> ClosedLoop<'a, 's> {
             scn,
             params,
             schedule: built.schedule,
+            drives_override: None,
+            controller_enabled: scn.control.enabled,
             brain: built.brain,
+            neurons_total: built.neurons_total,
+            backend: built.backend,
             body: built.body,
             ctl,
             // A multiple of the output stride when the record is thinned.
@@ -874,13 +1094,43 @@ impl<'a, 's> ClosedLoop<'a, 's> {
             trace,
             scheduled: Vec::with_capacity(samples),
             body_rec,
-            sink,
         }
     }
 
-    /// Step k (t = k·dt → t + dt), the module doc's steps 1–4; on an error nothing of the
-    /// step is recorded.
-    fn step(&mut self, k: usize) -> Result<(), StopReason> {
+    /// The outcome of the loop after `steps` steps, ending for `stop_reason`.
+    fn outcome(
+        self,
+        spikes: SpikeCollector,
+        build_s: f64,
+        run_s: f64,
+        steps: u64,
+        stop_reason: StopReason,
+    ) -> RunOutcome {
+        let n_steps = self.scn.n_steps();
+        RunOutcome {
+            backend_report: self.brain.backend_report(),
+            neurons_total: self.neurons_total,
+            backend: self.backend,
+            record: RunRecord {
+                dt_s: self.scn.dt_s * self.record_every as f64,
+                record_every_steps: self.record_every,
+                trace: self.trace,
+                scheduled: self.scheduled,
+                body: self.body_rec,
+                spikes: spikes.record,
+                params: self.params,
+            },
+            build_s,
+            run_s,
+            steps,
+            complete: steps as usize == n_steps,
+            stop_reason,
+        }
+    }
+
+    /// Step k (t = k·dt → t + dt), the module doc's steps 1–4, handing it to `sink`; on an
+    /// error nothing of the step is recorded.
+    fn step(&mut self, k: usize, sink: Option<&mut dyn StepSink>) -> Result<(), StopReason> {
         let scn = self.scn;
         let t = k as f64 * scn.dt_s;
         let failed = |part, e: &dyn std::fmt::Display| StopReason::Error {
@@ -889,8 +1139,8 @@ impl<'a, 's> ClosedLoop<'a, 's> {
             time_s: t,
             message: e.to_string(),
         };
-        let base = self.schedule.at(t);
-        let drives = self.ctl.command(base, t, scn.control.enabled);
+        let base = self.drives_override.unwrap_or_else(|| self.schedule.at(t));
+        let drives = self.ctl.command(base, t, self.controller_enabled);
         let out = self
             .brain
             .step(drives)
@@ -914,7 +1164,7 @@ impl<'a, 's> ClosedLoop<'a, 's> {
             }
             sensors = Some((s, self.ctl.averaged_yaw_rad()));
         }
-        if let Some(sink) = self.sink.as_deref_mut() {
+        if let Some(sink) = sink {
             sink.step(k, out, drives, base, sensors);
         }
         if recorded {
@@ -952,13 +1202,15 @@ impl SpikeCollector {
         }
     }
 
-    /// Take the spikes of the steps since the last call (`steps` steps taken so far).
-    fn collect(&mut self, brain: &mut dyn Brain, steps: u64) {
+    /// Take the spikes of the steps since the last call (`steps` steps taken so far); returns
+    /// the new ones of the raster's neurons, (neuron, time (s)).
+    fn collect(&mut self, brain: &mut dyn Brain, steps: u64) -> Vec<(u32, f64)> {
         let first_step = self.collected_to;
         self.collected_to = steps;
         let Some(batch) = brain.take_spike_steps() else {
-            return;
+            return Vec::new();
         };
+        let mut new = Vec::new();
         let (n, osc) = (self.neurons, self.oscillator);
         let rec = self.record.get_or_insert_with(|| SpikeRecord {
             population: format!("oscillator {osc} (first {n} neurons)"),
@@ -970,6 +1222,7 @@ impl SpikeCollector {
                 for &i in pop {
                     if (i as usize) < n {
                         rec.times_s[i as usize].push(t);
+                        new.push((i, t));
                     }
                 }
             }
@@ -979,6 +1232,7 @@ impl SpikeCollector {
             let old = ts.partition_point(|&t| t < oldest_s);
             ts.drain(..old);
         }
+        new
     }
 }
 

@@ -401,6 +401,16 @@ impl TimeseriesStream {
 }
 
 impl StepSink for TimeseriesStream {
+    /// A live run's reset: the temporaries written so far are removed (dropped), and the next
+    /// [`StepSink::start`] opens new ones.
+    fn restart(&mut self) {
+        let every = self.every;
+        *self = TimeseriesStream {
+            every,
+            ..TimeseriesStream::new(&self.dir, 1.0, 1.0)
+        };
+    }
+
     fn start(
         &mut self,
         n_oscillators: usize,

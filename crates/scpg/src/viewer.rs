@@ -26,7 +26,7 @@ pub const MAX_FRAMES: usize = 3000;
 pub const MIN_FRAME_DT_S: f64 = 0.02;
 
 /// `v` rounded to 5 significant digits; non-finite values become null.
-fn r(v: f64) -> Value {
+pub(crate) fn round5(v: f64) -> Value {
     if !v.is_finite() {
         return Value::Null;
     }
@@ -37,6 +37,8 @@ fn r(v: f64) -> Value {
     let x = (v * m).round() / m;
     json!(if x.is_finite() { x } else { v })
 }
+
+use round5 as r;
 
 fn series(v: impl Iterator<Item = f64>) -> Value {
     Value::Array(v.map(r).collect())
