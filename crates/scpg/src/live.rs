@@ -44,7 +44,9 @@ pub const SAMPLE_DT_S: f64 = 0.01;
 pub const STATE_EVERY_S: f64 = 0.025;
 /// The pacing a run may ask for (simulated s per wall s).
 pub const SPEED_RANGE: [f64; 2] = [0.1, 20.0];
-/// The most water zones a live run may have.
+/// The range of the controller's target (deg), as `control.target_heading_deg`'s.
+pub const TARGET_HEADING_DEG: [f64; 2] = [-3600.0, 3600.0];
+/// The most water zones a live run may add up to (a scenario's own zones are kept).
 pub const MAX_ZONES: usize = 16;
 /// Bound of each component of a zone's water velocity (m/s), as `water.zones[i].velocity_mps`.
 pub const ZONE_VELOCITY_MPS: f64 = 5.0;
@@ -52,6 +54,10 @@ pub const ZONE_VELOCITY_MPS: f64 = 5.0;
 pub const ZONE_CORNER_M: f64 = 1000.0;
 /// The largest command the server reads (bytes); a longer one is answered with an error.
 pub const MAX_COMMAND_BYTES: usize = 16 * 1024;
+/// The largest WebSocket message taken at all (bytes): well above [`MAX_COMMAND_BYTES`], so a
+/// long command gets its error; a larger one closes the connection (the WebSocket library's
+/// limit, against memory exhaustion).
+const MAX_FRAME_BYTES: usize = 1 << 20;
 /// A loop this far behind its pacing (s) stops trying to catch up: the pacing restarts from
 /// now, and the achieved real-time factor shows the shortfall.
 const MAX_LAG_S: f64 = 0.25;
@@ -309,13 +315,13 @@ impl Fields<'_> {
             None => Ok(None),
             Some(v) => v
                 .as_u64()
-                .filter(|&i| i < MAX_ZONES as u64)
-                .map(|i| Some(i as usize))
+                .and_then(|i| usize::try_from(i).ok())
+                .map(Some)
                 .ok_or_else(|| {
                     format!(
-                        "command `{}`: field `{field}` must be a zone index 0..{} (got {})",
+                        "command `{}`: field `{field}` must be a zone index, a whole number \
+                         from 0 (got {})",
                         self.cmd,
-                        MAX_ZONES - 1,
                         kind(v)
                     )
                 }),
@@ -351,6 +357,8 @@ struct Hub {
     done: watch::Sender<bool>,
     /// Pages that have connected so far: the swim starts with the first.
     pages: std::sync::atomic::AtomicUsize,
+    /// Set when the loop has ended (the folder is being written): commands are refused.
+    ended: AtomicBool,
 }
 
 impl Hub {
@@ -428,7 +436,7 @@ struct Driver {
     rx: mpsc::Receiver<Incoming>,
     /// The run's stop flag (Ctrl-C), watched while paused.
     stop: Arc<AtomicBool>,
-    /// The pacing asked for at the start, and now.
+    /// The pacing at the (re)start, and now.
     speed0: f64,
     speed: f64,
     paused: bool,
@@ -454,8 +462,12 @@ struct Driver {
     log: Vec<LiveCommand>,
     /// Whether the next state message must go out whatever the time (after a command).
     urgent: bool,
-    /// Whether a page has connected (the loop waits for one before its first step).
-    seen_page: bool,
+    /// The water, controller switch and target (deg) as of the latest state (the summary's
+    /// `live.final_*`).
+    last_settings: (Option<WaterField>, bool, f64),
+    /// Pages connected so far (the loop waits for one before its first step; a page that
+    /// connects later gets a state at once, also while paused).
+    pages_seen: usize,
     /// The loop's start (oscillators, joints, the body at t = 0 s), kept until its `hello` is
     /// sent before the first step (when the brain's neuron count is known).
     starting: Option<Start>,
@@ -490,7 +502,12 @@ impl Driver {
             status: Map::new(),
             log: Vec::new(),
             urgent: false,
-            seen_page: false,
+            pages_seen: 0,
+            last_settings: (
+                scn.body.enabled.then(|| scn.water.clone()),
+                scn.control.enabled,
+                scn.control.target_heading_deg,
+            ),
             starting: None,
         }
     }
@@ -503,7 +520,7 @@ impl Driver {
     fn limits(&self, drive: (f64, f64)) -> Value {
         json!({
             "drive": [r(drive.0), r(drive.1)],
-            "target_heading_deg": [-180.0, 180.0],
+            "target_heading_deg": TARGET_HEADING_DEG,
             "zone_velocity_mps": [-ZONE_VELOCITY_MPS, ZONE_VELOCITY_MPS],
             "zone_corner_m": [-ZONE_CORNER_M, ZONE_CORNER_M],
             "max_zones": MAX_ZONES,
@@ -645,6 +662,11 @@ impl Driver {
                 .collect()
         });
         let current = c.water().map_or([0.0; 2], |w| w.current_mps);
+        self.last_settings = (
+            c.water().cloned(),
+            c.controller_enabled(),
+            c.target_heading_rad().to_degrees(),
+        );
         let rtf = match (self.rate.front(), self.rate.back()) {
             (Some(a), Some(b)) if b.0 > a.0 => Some((b.1 - a.1) / (b.0 - a.0).as_secs_f64()),
             _ => None,
@@ -716,9 +738,17 @@ impl Driver {
         self.anchor = (Instant::now(), t_s);
     }
 
-    fn ack(&mut self, inc: &Incoming, name: &str, applied: Value, clamped: Vec<String>, t_s: f64) {
-        let msg = json!({"type": "ack", "cmd": name, "applied": applied, "clamped": clamped});
+    /// Acknowledge `inc` to its page: the values as applied, the fields bounded, and the
+    /// simulated time from which it acts (s).
+    fn reply_ack(inc: &Incoming, name: &str, applied: &Value, clamped: &[String], t_s: f64) {
+        let msg = json!({"type": "ack", "cmd": name, "t_s": time(t_s), "applied": applied,
+                         "clamped": clamped});
         let _ = inc.reply.send(msg.to_string());
+    }
+
+    /// Acknowledge and log an applied command.
+    fn ack(&mut self, inc: &Incoming, name: &str, applied: Value, clamped: Vec<String>, t_s: f64) {
+        Self::reply_ack(inc, name, &applied, &clamped, t_s);
         let mut command = json!({"cmd": name});
         if let (Value::Object(c), Value::Object(a)) = (&mut command, &applied) {
             c.extend(a.clone());
@@ -765,7 +795,8 @@ impl Driver {
                     c.set_controller_enabled(on);
                 }
                 if let Some(deg) = target_deg {
-                    let deg = bound(deg, -180.0, 180.0, "target_heading_deg", &mut clamped);
+                    let [lo, hi] = TARGET_HEADING_DEG;
+                    let deg = bound(deg, lo, hi, "target_heading_deg", &mut clamped);
                     c.set_target_heading_rad(deg.to_radians());
                     self.target_rad = deg.to_radians();
                 }
@@ -831,20 +862,12 @@ impl Driver {
                 self.ack(&inc, "step", json!({"paused": self.paused}), clamped, t);
             }
             Command::Reset => {
-                let _ = inc.reply.send(
-                    json!({"type": "ack", "cmd": "reset", "applied": {}, "clamped": []})
-                        .to_string(),
-                );
+                // Not logged: the log starts over with the run.
+                Self::reply_ack(&inc, "reset", &json!({}), &[], t);
                 return Some(Steering::Reset);
             }
             Command::Stop => {
-                let _ = inc.reply.send(
-                    json!({"type": "ack", "cmd": "stop", "applied": {}, "clamped": []}).to_string(),
-                );
-                self.log.push(LiveCommand {
-                    t_s: t,
-                    command: json!({"cmd": "stop"}),
-                });
+                self.ack(&inc, "stop", json!({}), clamped, t);
                 return Some(Steering::Stop);
             }
         }
@@ -984,7 +1007,10 @@ impl StepSink for Driver {
         }
     }
 
+    /// A reset: the run starts over, running (not paused), at the speed now in effect (the
+    /// summary's `live.speed`), with an empty command log.
     fn restart(&mut self) {
+        self.speed0 = self.speed;
         self.log.clear();
         self.paused = false;
         self.step_budget = 0;
@@ -996,17 +1022,21 @@ impl LiveDriver for Driver {
         self.t_s = c.time_s();
         self.send_hello(c);
         // The swim starts when the first page is there to see it (or at Ctrl-C, to end).
-        while !self.seen_page {
+        while self.pages_seen == 0 {
             if self.hub.pages.load(Ordering::Relaxed) > 0 {
-                self.seen_page = true;
                 self.re_anchor(self.t_s);
+                break;
             } else if self.stop.load(Ordering::Relaxed) {
                 return Steering::Continue;
-            } else {
-                std::thread::sleep(Duration::from_millis(20));
             }
+            std::thread::sleep(Duration::from_millis(20));
         }
         loop {
+            let pages = self.hub.pages.load(Ordering::Relaxed);
+            if pages != self.pages_seen {
+                self.pages_seen = pages;
+                self.urgent = true;
+            }
             while let Ok(inc) = self.rx.try_recv() {
                 if let Some(s) = self.apply(inc, c) {
                     self.send_state(c);
@@ -1035,8 +1065,10 @@ impl LiveDriver for Driver {
                 Err(mpsc::RecvTimeoutError::Disconnected) => return Steering::Stop,
             }
         }
-        let now = Instant::now();
-        if self.urgent || now.duration_since(self.last_state).as_secs_f64() >= STATE_EVERY_S {
+        // While paused, a `step`'s steps send one state, after the last (below).
+        let due = !self.paused
+            && Instant::now().duration_since(self.last_state).as_secs_f64() >= STATE_EVERY_S;
+        if self.urgent || due {
             self.send_state(c);
         }
         if self.paused {
@@ -1067,6 +1099,9 @@ impl LiveDriver for Driver {
         LiveSummary {
             speed: self.speed0,
             commands: self.log.clone(),
+            final_water: self.last_settings.0.clone(),
+            final_controller: self.last_settings.1,
+            final_target_heading_deg: self.last_settings.2,
         }
     }
 }
@@ -1079,7 +1114,10 @@ struct Phases {
 impl Progress for Phases {
     fn begin(&mut self, phase: &str, _: u64) {
         match phase {
-            "write" => self.hub.publish(json!({"type": "writing"})),
+            "write" => {
+                self.hub.ended.store(true, Ordering::Relaxed);
+                self.hub.publish(json!({"type": "writing"}));
+            }
             "build" => self.hub.publish(json!({"type": "building"})),
             _ => {}
         }
@@ -1088,14 +1126,22 @@ impl Progress for Phases {
     fn end(&mut self) {}
 }
 
+/// Sets the hub's `done` when dropped: the end of the loop's thread, however it ends.
+struct Ended(Arc<Hub>);
+
+impl Drop for Ended {
+    fn drop(&mut self) {
+        self.0.ended.store(true, Ordering::Relaxed);
+        self.0.done.send_replace(true);
+    }
+}
+
 /// A page's socket: the latest `hello`, then every event, and its commands to the loop.
 async fn socket(mut ws: WebSocket, hub: Arc<Hub>) {
     // Subscribe before reading the hello: no event after it is missed.
     let mut events = hub.events.subscribe();
-    let mut hello = hub.hello.subscribe();
-    let first = match hello.wait_for(Option::is_some).await {
-        Ok(h) => h.clone().expect("waited for Some"),
-        Err(_) => return,
+    let Some(first) = once_built(&hub.hello, &hub).await else {
+        return;
     };
     if ws
         .send(Message::Text(first.to_string().into()))
@@ -1142,7 +1188,7 @@ async fn socket(mut ws: WebSocket, hub: Arc<Hub>) {
                 match parse_command(&text) {
                     Ok(cmd) => {
                         let inc = Incoming { cmd, reply: reply_tx.clone() };
-                        if hub.commands.send(inc).is_err() {
+                        if hub.ended.load(Ordering::Relaxed) || hub.commands.send(inc).is_err() {
                             let e = "the simulation has ended: no more commands";
                             let _ = reply_tx.send(json!({"type": "error", "message": e}).to_string());
                         }
@@ -1156,17 +1202,24 @@ async fn socket(mut ws: WebSocket, hub: Arc<Hub>) {
     }
 }
 
+/// The latest value of `w` once it is `Some`, or `None` when the run ends first (a stop during
+/// the build, a build error): a request waiting for it must not hold the server open.
+async fn once_built(w: &watch::Sender<Option<Arc<str>>>, hub: &Hub) -> Option<Arc<str>> {
+    let mut w = w.subscribe();
+    let mut done = hub.done.subscribe();
+    tokio::select! {
+        v = w.wait_for(Option::is_some) => v.ok().and_then(|v| v.clone()),
+        _ = done.wait_for(|d| *d) => None,
+    }
+}
+
 async fn page(State(hub): State<Arc<Hub>>) -> Response {
-    let mut page = hub.page.subscribe();
-    let html = match page.wait_for(Option::is_some).await {
-        Ok(p) => p.clone().expect("waited for Some"),
-        Err(_) => {
-            let gone = (
-                axum::http::StatusCode::SERVICE_UNAVAILABLE,
-                "the run has ended\n",
-            );
-            return gone.into_response();
-        }
+    let Some(html) = once_built(&hub.page, &hub).await else {
+        let gone = (
+            axum::http::StatusCode::SERVICE_UNAVAILABLE,
+            "the run has ended\n",
+        );
+        return gone.into_response();
     };
     (
         [(header::CONTENT_TYPE, "text/html; charset=utf-8")],
@@ -1184,7 +1237,7 @@ fn router(hub: Arc<Hub>) -> Router {
             get(
                 |State(hub): State<Arc<Hub>>, upgrade: WebSocketUpgrade| async move {
                     upgrade
-                        .max_message_size(4 * MAX_COMMAND_BYTES)
+                        .max_message_size(MAX_FRAME_BYTES)
                         .on_upgrade(move |ws| socket(ws, hub))
                 },
             ),
@@ -1221,6 +1274,7 @@ pub fn live(
         commands,
         done: watch::channel(false).0,
         pages: Default::default(),
+        ended: AtomicBool::new(false),
     });
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -1244,6 +1298,8 @@ pub fn live(
         std::thread::Builder::new()
             .name("live-loop".into())
             .spawn(move || {
+                // However the loop's thread ends (a panic too), the server stops.
+                let _done = Ended(hub.clone());
                 let mut phases = Phases { hub: hub.clone() };
                 let report = app::execute_live(&scn, &file, &dir, &stop, &mut phases, &mut driver);
                 let msg = match &report {
@@ -1257,7 +1313,6 @@ pub fn live(
                                      "stop_reason": format!("error: {e:#}"), "complete": false}),
                 };
                 hub.publish(msg);
-                hub.done.send_replace(true);
                 report
             })
             .context("starting the loop's thread")?

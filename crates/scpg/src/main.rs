@@ -71,9 +71,10 @@ enum Command {
         /// Port on 127.0.0.1 (0: any free port).
         #[arg(long, default_value_t = 8351)]
         port: u16,
-        /// Longest the live run may go on (simulated s; = --set duration_s=...).
-        #[arg(long, value_name = "S", default_value_t = 600.0)]
-        max_seconds: f64,
+        /// Longest the live run may go on (simulated s; = --set duration_s=...; default 120 s,
+        /// which the run's record holds at every step, or the --set duration_s given).
+        #[arg(long, value_name = "S")]
+        max_seconds: Option<f64>,
         /// Run folder written at the stop (default: runs/<scenario>-live-<UTC timestamp>).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
@@ -363,17 +364,25 @@ fn run_cmd(
     }
 }
 
+/// The longest a live run goes on by default (simulated s): 120 000 steps at dt = 1 ms, all of
+/// which the run's record holds (`sim::RECORD_MAX_SAMPLES`).
+const LIVE_DEFAULT_MAX_S: f64 = 120.0;
+
 /// `scpg live`: the scenario run live into a run folder, served on 127.0.0.1.
 fn live_cmd(
     scenario: Option<String>,
     set: Vec<String>,
     opts: scpg::live::LiveOptions,
-    max_seconds: f64,
+    max_seconds: Option<f64>,
     out: Option<PathBuf>,
 ) -> Result<i32> {
     let name = scenario.unwrap_or_else(|| builtin::DEFAULT.to_string());
     let mut set = set;
-    set.push(format!("duration_s={max_seconds}"));
+    match max_seconds {
+        Some(s) => set.push(format!("duration_s={s}")),
+        // Before the user's overrides: a --set duration_s= wins.
+        None => set.insert(0, format!("duration_s={LIVE_DEFAULT_MAX_S}")),
+    }
     let (scn, file) = load(&name, &set)?;
     let stop = Arc::new(AtomicBool::new(false));
     install_stop_handler(stop.clone())?;

@@ -177,6 +177,14 @@ pub struct LiveSummary {
     pub speed: f64,
     /// The commands since the start or the last reset, in order.
     pub commands: Vec<LiveCommand>,
+    /// The water at the end (the zones as the commands left them; null without a body). The
+    /// folder's plots, animation and viewer draw the scenario's `water`.
+    pub final_water: Option<swim::WaterField>,
+    /// The heading controller at the end: on or off.
+    pub final_controller: bool,
+    /// The controller's target at the end (deg). The heading metrics and plots of the folder
+    /// are against the scenario's `control.target_heading_deg`.
+    pub final_target_heading_deg: f64,
 }
 
 /// Everything in `summary.json`.
