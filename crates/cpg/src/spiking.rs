@@ -46,6 +46,7 @@ impl BackendChoice {
                 cache,
                 progress: None,
                 cancel: None,
+                ..Default::default()
             },
         })
     }

@@ -196,6 +196,7 @@ fn spiking_drive_populations_decode_the_drive_maps() {
             cache: CachePolicy::Disabled,
             progress: None,
             cancel: None,
+            ..Default::default()
         },
     };
     let mut sim = nef::Simulator::with_options(&net.network, DT, 0, opts).unwrap();

@@ -83,6 +83,7 @@ fn main() {
                 cache,
                 progress: None,
                 cancel: None,
+                ..Default::default()
             },
         },
     )

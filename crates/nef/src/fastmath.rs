@@ -107,6 +107,46 @@ pub fn log1p(y: f64) -> f64 {
     }
 }
 
+/// `expm1(x)` in `f32` for x in [−1/8, 0] (the LIF step's partial-step factor in the
+/// [`crate::Precision::F32`] kernels): the Taylor series to x⁶ (truncation < 5e-11, far below
+/// an f32 ulp), Estrin's scheme in f32 multiply-adds.
+#[inline(always)]
+pub fn expm1_small_f32(x: f32) -> f32 {
+    const C: [f32; 5] = [1.0 / 2.0, 1.0 / 6.0, 1.0 / 24.0, 1.0 / 120.0, 1.0 / 720.0];
+    let x2 = x * x;
+    let x4 = x2 * x2;
+    let p01 = C[1].mul_add(x, C[0]);
+    let p23 = C[3].mul_add(x, C[2]);
+    let p03 = p23.mul_add(x2, p01);
+    let q = C[4].mul_add(x4, p03);
+    x2.mul_add(q, x)
+}
+
+/// `log1p(y)` in `f32` for y in [−1/8, 0] (the spike time of the [`crate::Precision::F32`]
+/// kernels): the series to y⁸ (truncation < 1e-9, below an f32 ulp of the result), Estrin's
+/// scheme in f32 multiply-adds.
+#[inline(always)]
+pub fn log1p_small_f32(y: f32) -> f32 {
+    const C: [f32; 7] = [
+        -1.0 / 2.0,
+        1.0 / 3.0,
+        -1.0 / 4.0,
+        1.0 / 5.0,
+        -1.0 / 6.0,
+        1.0 / 7.0,
+        -1.0 / 8.0,
+    ];
+    let y2 = y * y;
+    let y4 = y2 * y2;
+    let p01 = C[1].mul_add(y, C[0]);
+    let p23 = C[3].mul_add(y, C[2]);
+    let p45 = C[5].mul_add(y, C[4]);
+    let p03 = p23.mul_add(y2, p01);
+    let p46 = C[6].mul_add(y2, p45);
+    let q = p46.mul_add(y4, p03);
+    y2.mul_add(q, y)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -205,5 +245,31 @@ mod tests {
             assert_eq!(log1p(x).to_bits(), x.ln_1p().to_bits(), "log1p({x})");
         }
         assert_eq!(expm1(-0.05).to_bits(), expm1_small(-0.05).to_bits());
+    }
+
+    fn ulps32(a: f32, b: f32) -> u32 {
+        (a.to_bits() as i32 - b.to_bits() as i32).unsigned_abs()
+    }
+
+    #[test]
+    fn f32_polynomials_are_within_one_ulp_of_the_rounded_extended_result() {
+        // every f32 in [-1/8, 0) is too many; 400 000 evenly spaced ones and the tiny ones
+        let n = 400_000;
+        let (mut worst_e, mut worst_l) = (0, 0);
+        let mut points: Vec<f32> = (1..=n)
+            .map(|i| (-SMALL_ARG_MAX * i as f64 / n as f64) as f32)
+            .collect();
+        points.extend([-1e-30f32, -1e-45, -1e-8, -1e-4, -0.125]);
+        for x in points {
+            let e = expm1_small_f32(x);
+            let l = log1p_small_f32(x);
+            // reference: the double-double series of the f32 argument, rounded to f32 once
+            worst_e = worst_e.max(ulps32(e, expm1_dd(x as f64) as f32));
+            worst_l = worst_l.max(ulps32(l, log1p_dd(x as f64) as f32));
+        }
+        assert!(worst_e <= 1, "expm1 f32: {worst_e} ulp");
+        assert!(worst_l <= 1, "log1p f32: {worst_l} ulp");
+        assert_eq!(expm1_small_f32(0.0), 0.0);
+        assert_eq!(log1p_small_f32(0.0), 0.0);
     }
 }

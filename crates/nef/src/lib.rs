@@ -30,6 +30,7 @@ pub mod error;
 pub mod fastmath;
 pub mod network;
 pub mod neurons;
+pub mod precision;
 pub mod sim;
 
 pub use builder::{build, BuildOptions, BuildStats, CachePolicy, Model};
@@ -41,6 +42,7 @@ pub use neurons::{
     Lif, LifRate, NeuronParams, NeuronState, NeuronType, RateBase, RectifiedLinear, RegularSpiking,
     Sigmoid, SpikingRectifiedLinear, StateLayout, StepOutput, Tanh,
 };
+pub use precision::{Precision, Real};
 pub use sim::{
     cpu_backend, Backend, BackendFactory, BackendReport, EnergyReport, ProbeData, SimCounters,
     SimOptions, Simulator,

@@ -222,6 +222,7 @@ fn decoder_cache_serves_identical_decoders_and_survives_corruption() {
             cache: c,
             progress: None,
             cancel: None,
+            ..Default::default()
         },
     };
     let weights = |m: &Model| -> Vec<Vec<f64>> {

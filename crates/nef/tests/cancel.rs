@@ -24,6 +24,7 @@ fn opts(cancel: Option<Arc<AtomicBool>>, progress: Option<builder::ProgressFn>) 
         cache: CachePolicy::Disabled,
         progress,
         cancel,
+        ..Default::default()
     }
 }
 

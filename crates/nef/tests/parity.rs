@@ -158,6 +158,7 @@ fn lstsq_l2nz_decoders_match_nengo() {
         cache: CachePolicy::Disabled,
         progress: None,
         cancel: None,
+        ..Default::default()
     };
     let model = build(&net, 0.001, 9, &opts).unwrap();
     let ens = &model.ensembles[0];
@@ -211,6 +212,7 @@ fn decoders_match_nengo_for_identical_activities() {
             cache: CachePolicy::Disabled,
             progress: None,
             cancel: None,
+            ..Default::default()
         },
     )
     .unwrap();

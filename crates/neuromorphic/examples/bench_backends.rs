@@ -62,6 +62,7 @@ fn main() {
         cache: CachePolicy::FromEnv,
         progress: None,
         cancel: None,
+        ..Default::default()
     };
     let mut out = json!({
         "network": "cpg_standin (38 ensembles x 4-D)",

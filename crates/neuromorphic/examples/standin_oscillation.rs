@@ -52,6 +52,7 @@ fn main() {
         cache: CachePolicy::FromEnv,
         progress: None,
         cancel: None,
+        ..Default::default()
     };
     let (net, probes) = neuromorphic::standin::cpg_standin(n, tau, true);
     let factories = [

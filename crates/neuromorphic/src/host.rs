@@ -255,6 +255,7 @@ pub fn split(
                 cache: CachePolicy::Disabled,
                 progress: None,
                 cancel: None,
+                ..Default::default()
             },
         },
     )?;

@@ -22,7 +22,7 @@
 //! let a = net.add_ensemble(Ensemble::new(60, 1).label("a"));
 //! net.connect(u, a, Connection::new());
 //! let p = net.probe(Probe::decoded(a).synapse(Synapse::Lowpass(0.02)));
-//! let build = BuildOptions { cache: CachePolicy::Disabled, progress: None, cancel: None };
+//! let build = BuildOptions { cache: CachePolicy::Disabled, ..Default::default() };
 //! let loihi = loihi_backend(LoihiOptions { build: build.clone(), ..Default::default() });
 //! let mut sim = loihi(&net, 0.001, 0).unwrap();
 //! sim.run_steps(300).unwrap();

@@ -85,5 +85,6 @@ pub fn build(net: &Network, dt: f64, seed: u64, opts: &BuildOptions) -> Result<M
         levels,
         stats,
         cpu: CpuFeatures::detect(),
+        precision: opts.precision,
     })
 }

@@ -5,6 +5,7 @@ pub use super::filter::{Filter, StateSpace};
 use crate::cpu::CpuFeatures;
 use crate::network::*;
 use crate::neurons::NeuronType;
+use crate::precision::Precision;
 use std::ops::Range;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -37,6 +38,10 @@ pub struct BuildOptions {
     /// already running finishes first (the solves' arithmetic is not split, so the bits stay
     /// the same).
     pub cancel: Option<Arc<AtomicBool>>,
+    /// Floating-point precision of the simulation (Nengo's `precision.bits`; default
+    /// [`Precision::F64`]). Recorded in [`Model::precision`]; the decoder solves run in `f64`
+    /// either way (and share one cache entry), [`Precision::F32`] rounds their result once.
+    pub precision: Precision,
 }
 
 impl BuildOptions {
@@ -221,6 +226,9 @@ pub struct Model {
     /// The CPU features the step's kernels may use (detected once at build; narrow it, e.g.
     /// to [`CpuFeatures::portable`], to run another kernel variant: same bits).
     pub cpu: CpuFeatures,
+    /// Precision the simulator steps in (from [`BuildOptions::precision`]; set it before
+    /// [`crate::Simulator::from_model`] to run a built model in the other precision).
+    pub precision: Precision,
 }
 
 impl Model {

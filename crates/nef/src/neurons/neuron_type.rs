@@ -4,6 +4,7 @@
 use super::params::NeuronParams;
 use super::state::{NeuronState, StepOutput};
 use crate::cpu::CpuFeatures;
+use crate::precision::Real;
 use std::fmt::Debug;
 
 /// A neuron model: its rate curve (used for decoder solving), its gain/bias map and its step.
@@ -72,6 +73,35 @@ pub trait NeuronType: Send + Sync + Debug {
         encode(bias, enc_t, u, extra, current);
         self.step(dt, current, state, out);
     }
+    /// [`NeuronType::step`] in [`crate::Precision::F32`]: `f32` currents and state. The default
+    /// widens both to `f64` (exact), runs [`NeuronType::step`] and rounds the state back once:
+    /// the state is stored in `f32`, the model's arithmetic stays `f64` (LIF overrides it with
+    /// its `f32` kernels).
+    fn step_f32(&self, dt: f64, j: &[f32], state: &mut NeuronState<f32>, out: &mut StepOutput) {
+        let j64: Vec<f64> = j.iter().map(|&x| x as f64).collect();
+        let mut s64 = state.to_precision::<f64>();
+        self.step(dt, &j64, &mut s64, out);
+        *state = s64.to_precision::<f32>();
+    }
+    /// [`NeuronType::step_encoded`] in [`crate::Precision::F32`]: `J` formed in `f32` by
+    /// [`encode`], then [`NeuronType::step_f32`] (LIF fuses the two in its `f32` kernels).
+    #[allow(clippy::too_many_arguments)]
+    fn step_encoded_f32(
+        &self,
+        cpu: CpuFeatures,
+        dt: f64,
+        bias: &[f32],
+        enc_t: &[f32],
+        u: &[f32],
+        extra: Option<&[f32]>,
+        current: &mut Vec<f32>,
+        state: &mut NeuronState<f32>,
+        out: &mut StepOutput,
+    ) {
+        let _ = cpu;
+        encode(bias, enc_t, u, extra, current);
+        self.step_f32(dt, current, state, out);
+    }
 }
 
 /// A cache key of a model: its kind and the exact bit pattern of each parameter, e.g.
@@ -96,21 +126,22 @@ pub fn transpose_encoders(enc: &[f64], n: usize, d: usize) -> Vec<f64> {
 }
 
 /// `J = bias + E·u (+ extra)`, with `E` stored dimension-major (`enc_t[k·n + i]`, `d × n`).
-/// The sum is `bias_i + (((0 + e_i0 u_0) + e_i1 u_1) + …)`, in that order.
-pub fn encode(bias: &[f64], enc_t: &[f64], u: &[f64], extra: Option<&[f64]>, out: &mut Vec<f64>) {
+/// The sum is `bias_i + (((0 + e_i0 u_0) + e_i1 u_1) + …)`, in that order, in the precision
+/// `T` of the arrays (`f64`, or `f32` for [`crate::Precision::F32`]).
+pub fn encode<T: Real>(bias: &[T], enc_t: &[T], u: &[T], extra: Option<&[T]>, out: &mut Vec<T>) {
     let n = bias.len();
     out.clear();
-    out.resize(n, 0.0);
+    out.resize(n, T::ZERO);
     for (k, &uk) in u.iter().enumerate() {
-        for (o, e) in out.iter_mut().zip(&enc_t[k * n..(k + 1) * n]) {
+        for (o, &e) in out.iter_mut().zip(&enc_t[k * n..(k + 1) * n]) {
             *o += e * uk;
         }
     }
-    for (o, b) in out.iter_mut().zip(bias) {
+    for (o, &b) in out.iter_mut().zip(bias) {
         *o += b; // IEEE addition commutes: same bits as bias + sum
     }
     if let Some(x) = extra {
-        for (o, e) in out.iter_mut().zip(x) {
+        for (o, &e) in out.iter_mut().zip(x) {
             *o += e;
         }
     }

@@ -1,16 +1,21 @@
 //! The per-neuron state of a population and what one step produces.
 
+use crate::precision::Real;
+
 /// Per-neuron state of a population, struct-of-arrays. Read it through
 /// [`NeuronState::voltage_at`] / [`NeuronState::refractory_time_at`], which know the layout; a
 /// neuron model of another crate steps it through [`NeuronState::separate_mut`].
+///
+/// `T` is the precision of the state (`f64`, the default, or `f32` for
+/// [`crate::Precision::F32`]).
 #[derive(Debug, Clone, PartialEq, Default)]
-pub struct NeuronState {
+pub struct NeuronState<T = f64> {
     /// Membrane voltage (dimensionless, threshold 1); in [`StateLayout::PackedLif`] the packed
     /// word of each neuron instead (so it is not public: the layout decides what it means).
-    pub(crate) voltage: Vec<f64>,
+    pub(crate) voltage: Vec<T>,
     /// Remaining refractory time in seconds (Nengo lets it run negative; only `dt - r` matters).
     /// Empty in [`StateLayout::PackedLif`].
-    pub(crate) refractory_time: Vec<f64>,
+    pub(crate) refractory_time: Vec<T>,
     /// How the two quantities are stored.
     pub(crate) layout: StateLayout,
 }
@@ -32,13 +37,13 @@ pub enum StateLayout {
     PackedLif,
 }
 
-impl NeuronState {
+impl<T: Real> NeuronState<T> {
     /// [`StateLayout::Separate`] state with the given voltages, none refractory.
-    pub fn separate(voltage: Vec<f64>) -> NeuronState {
+    pub fn separate(voltage: Vec<T>) -> NeuronState<T> {
         let n = voltage.len();
         NeuronState {
             voltage,
-            refractory_time: vec![0.0; n],
+            refractory_time: vec![T::ZERO; n],
             layout: StateLayout::Separate,
         }
     }
@@ -51,21 +56,21 @@ impl NeuronState {
         self.voltage.is_empty()
     }
     /// Membrane voltage of neuron `i`.
-    pub fn voltage_at(&self, i: usize) -> f64 {
+    pub fn voltage_at(&self, i: usize) -> T {
         let s = self.voltage[i];
         match self.layout {
             StateLayout::Separate => s,
-            StateLayout::PackedLif if s < 0.0 => 0.0,
+            StateLayout::PackedLif if s < T::ZERO => T::ZERO,
             StateLayout::PackedLif => s,
         }
     }
     /// Remaining refractory time of neuron `i` in seconds: Nengo's value; in
     /// [`StateLayout::PackedLif`] Nengo's value where it is at least dt, 0 where it is below dt.
-    pub fn refractory_time_at(&self, i: usize) -> f64 {
+    pub fn refractory_time_at(&self, i: usize) -> T {
         match self.layout {
             StateLayout::Separate => self.refractory_time[i],
-            StateLayout::PackedLif if self.voltage[i] < 0.0 => -self.voltage[i],
-            StateLayout::PackedLif => 0.0,
+            StateLayout::PackedLif if self.voltage[i] < T::ZERO => -self.voltage[i],
+            StateLayout::PackedLif => T::ZERO,
         }
     }
     /// How the state is stored.
@@ -73,12 +78,12 @@ impl NeuronState {
         self.layout
     }
     /// Every neuron's membrane voltage (whatever the layout).
-    pub fn voltages(&self) -> Vec<f64> {
+    pub fn voltages(&self) -> Vec<T> {
         (0..self.len()).map(|i| self.voltage_at(i)).collect()
     }
     /// Voltages and refractory times (s) as two arrays to step in place, exactly as Nengo keeps
     /// them: unpacks a [`StateLayout::PackedLif`] state first (see [`NeuronState::unpack`]).
-    pub fn separate_mut(&mut self) -> (&mut [f64], &mut [f64]) {
+    pub fn separate_mut(&mut self) -> (&mut [T], &mut [T]) {
         self.unpack();
         (&mut self.voltage, &mut self.refractory_time)
     }
@@ -89,6 +94,16 @@ impl NeuronState {
             self.refractory_time = (0..n).map(|i| self.refractory_time_at(i)).collect();
             self.voltage = (0..n).map(|i| self.voltage_at(i)).collect();
             self.layout = StateLayout::Separate;
+        }
+    }
+    /// The same state in precision `U`, same layout (each value rounded to `U`; exact when
+    /// widening). A packed word keeps its sign, so the layout stays valid.
+    pub fn to_precision<U: Real>(&self) -> NeuronState<U> {
+        let conv = |v: &[T]| v.iter().map(|&x| U::from_f64(x.to_f64())).collect();
+        NeuronState {
+            voltage: conv(&self.voltage),
+            refractory_time: conv(&self.refractory_time),
+            layout: self.layout,
         }
     }
 }

@@ -9,6 +9,7 @@ use crate::builder::{Filter, Model, ProbeSource, Signal, Sink, Source};
 use crate::error::BuildError;
 use crate::network::NodeOutput;
 use crate::neurons::StepOutput;
+use crate::precision::Precision;
 use std::sync::Arc;
 
 fn signal_object(s: &Signal, n_ens: usize) -> usize {
@@ -102,6 +103,7 @@ impl Simulator {
         let mut sim = Simulator {
             ens: Vec::new(),
             hot: super::hot::HotArrays::with_capacity(0),
+            hot32: super::hot::HotArrays::with_capacity(0),
             node_in: Vec::new(),
             node_out: Vec::new(),
             conns: Vec::new(),
@@ -242,8 +244,18 @@ impl Simulator {
             .zip(&merged)
             .map(|(e, md)| e.scaled_encoders.len() + e.bias.len() + md.weights.len())
             .sum();
-        let mut hot = super::hot::HotArrays::with_capacity(hot_len);
-        let mut put = |x: &[f64]| hot.push(x);
+        // F64: the arrays as built; F32: rounded once (the decoders were solved in f64)
+        let f32_mode = m.precision == Precision::F32;
+        let mut hot = super::hot::HotArrays::with_capacity(if f32_mode { 0 } else { hot_len });
+        let mut hot32 =
+            super::hot::HotArrays::<f32>::with_capacity(if f32_mode { hot_len } else { 0 });
+        let mut put = |x: &[f64]| {
+            if f32_mode {
+                hot32.push(&x.iter().map(|&v| v as f32).collect::<Vec<f32>>())
+            } else {
+                hot.push(x)
+            }
+        };
         self.ens = m
             .ensembles
             .iter()
@@ -265,17 +277,33 @@ impl Simulator {
                 } else {
                     Vec::new()
                 },
-                current: Vec::with_capacity(e.n_neurons),
-                state: e
-                    .neuron
-                    .as_ref()
-                    .map(|t| t.init_state(e.initial_voltage.clone()))
-                    .unwrap_or_default(),
+                current: Vec::with_capacity(if f32_mode { 0 } else { e.n_neurons }),
+                current32: Vec::with_capacity(if f32_mode { e.n_neurons } else { 0 }),
+                input32: padded_zeros(if f32_mode { e.dimensions } else { 0 }),
+                neuron_in32: Vec::new(),
+                dec_val32: padded_zeros(if f32_mode { md.width } else { 0 }),
+                state: if f32_mode {
+                    Default::default()
+                } else {
+                    e.neuron
+                        .as_ref()
+                        .map(|t| t.init_state(e.initial_voltage.clone()))
+                        .unwrap_or_default()
+                },
+                state32: if f32_mode {
+                    e.neuron
+                        .as_ref()
+                        .map(|t| t.init_state(e.initial_voltage.clone()).to_precision())
+                        .unwrap_or_default()
+                } else {
+                    Default::default()
+                },
                 out: StepOutput::default(),
                 record_current: rc,
             })
             .collect();
         self.hot = hot;
+        self.hot32 = hot32;
         self.node_in = m.nodes.iter().map(|n| vec![0.0; n.size_in()]).collect();
         self.node_out = m
             .nodes

@@ -2,6 +2,7 @@
 //! the sum of the rows of the neurons that spiked.
 
 use crate::neurons::StepOutput;
+use crate::precision::Real;
 
 /// The decoders of one ensemble's decoded outputs, merged (see [`merge_decoders`]).
 pub(crate) struct MergedDecoders {
@@ -68,20 +69,21 @@ pub(crate) fn merge_decoders(n: usize, parts: &[(usize, &[f64])]) -> MergedDecod
 }
 
 /// Sums the decoder rows of the spiking neurons, minus those of the negative spikes, times the
-/// spike height (or weights · rates).
+/// spike height (or weights · rates), in the precision `T` of the decoders.
 #[inline]
-pub(crate) fn decode(
-    weights: &[f64],
+pub(crate) fn decode<T: Real>(
+    weights: &[T],
     width: usize,
     out: &StepOutput,
     height: f64,
-    value: &mut [f64],
+    value: &mut [T],
 ) {
-    value.fill(0.0);
+    value.fill(T::ZERO);
     if !out.rates.is_empty() {
         for (row, &r) in weights.chunks_exact(width).zip(&out.rates) {
             if r != 0.0 {
-                for (v, w) in value.iter_mut().zip(row) {
+                let r = T::from_f64(r);
+                for (v, &w) in value.iter_mut().zip(row) {
                     *v += w * r;
                 }
             }
@@ -100,10 +102,11 @@ pub(crate) fn decode(
     // negative spikes (a model with negative rates): minus their rows
     for &i in &out.spiked_negative {
         let row = &weights[i as usize * width..(i as usize + 1) * width];
-        for (v, w) in value.iter_mut().zip(row) {
+        for (v, &w) in value.iter_mut().zip(row) {
             *v -= w;
         }
     }
+    let height = T::from_f64(height);
     for v in value.iter_mut() {
         *v *= height;
     }
@@ -115,29 +118,29 @@ pub(crate) fn decode(
 /// The CPU has AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn sum_rows_avx2(weights: &[f64], width: usize, spiked: &[u32], value: &mut [f64]) {
+unsafe fn sum_rows_avx2<T: Real>(weights: &[T], width: usize, spiked: &[u32], value: &mut [T]) {
     sum_rows_any(weights, width, spiked, value);
 }
 
 /// Σ of the decoder rows of `spiked` into `value` (zeroed), for any row length `width`.
 #[inline(always)]
-pub(crate) fn sum_rows_any(weights: &[f64], width: usize, spiked: &[u32], value: &mut [f64]) {
+pub(crate) fn sum_rows_any<T: Real>(weights: &[T], width: usize, spiked: &[u32], value: &mut [T]) {
     match width {
-        1 => sum_rows::<1>(weights, spiked, value),
-        2 => sum_rows::<2>(weights, spiked, value),
-        3 => sum_rows::<3>(weights, spiked, value),
-        4 => sum_rows::<4>(weights, spiked, value),
-        8 => sum_rows::<8>(weights, spiked, value),
-        12 => sum_rows::<12>(weights, spiked, value),
-        16 => sum_rows::<16>(weights, spiked, value),
-        20 => sum_rows::<20>(weights, spiked, value),
-        24 => sum_rows::<24>(weights, spiked, value),
-        28 => sum_rows::<28>(weights, spiked, value),
-        32 => sum_rows::<32>(weights, spiked, value),
+        1 => sum_rows::<_, 1>(weights, spiked, value),
+        2 => sum_rows::<_, 2>(weights, spiked, value),
+        3 => sum_rows::<_, 3>(weights, spiked, value),
+        4 => sum_rows::<_, 4>(weights, spiked, value),
+        8 => sum_rows::<_, 8>(weights, spiked, value),
+        12 => sum_rows::<_, 12>(weights, spiked, value),
+        16 => sum_rows::<_, 16>(weights, spiked, value),
+        20 => sum_rows::<_, 20>(weights, spiked, value),
+        24 => sum_rows::<_, 24>(weights, spiked, value),
+        28 => sum_rows::<_, 28>(weights, spiked, value),
+        32 => sum_rows::<_, 32>(weights, spiked, value),
         _ => {
             for &i in spiked {
                 let row = &weights[i as usize * width..(i as usize + 1) * width];
-                for (v, w) in value.iter_mut().zip(row) {
+                for (v, &w) in value.iter_mut().zip(row) {
                     *v += w;
                 }
             }
@@ -147,9 +150,9 @@ pub(crate) fn sum_rows_any(weights: &[f64], width: usize, spiked: &[u32], value:
 
 /// Σ of the decoder rows of the spiking neurons, for a fixed width `W` (the hot case).
 #[inline(always)]
-pub(crate) fn sum_rows<const W: usize>(weights: &[f64], spiked: &[u32], value: &mut [f64]) {
+pub(crate) fn sum_rows<T: Real, const W: usize>(weights: &[T], spiked: &[u32], value: &mut [T]) {
     // two accumulators (even and odd spikes) halve the chain of dependent additions
-    let mut acc = [[0.0f64; W]; 2];
+    let mut acc = [[T::ZERO; W]; 2];
     let rows = weights.as_chunks::<W>().0;
     let pairs = spiked.as_chunks::<2>();
     const AHEAD: usize = 16;

@@ -11,36 +11,36 @@
 use std::ops::Range;
 
 /// Append-only storage of `f64` with a capacity fixed at creation.
-pub(crate) struct HotArrays {
-    storage: Storage,
+pub(crate) struct HotArrays<T = f64> {
+    storage: Storage<T>,
     len: usize,
     capacity: usize,
 }
 
-enum Storage {
-    Heap(Vec<f64>),
+enum Storage<T> {
+    Heap(Vec<T>),
     /// An anonymous mapping of `map_len` bytes at `map`; the values start at the first 2 MiB
     /// boundary inside it, `data`.
     #[cfg(target_os = "linux")]
     Mapped {
         map: *mut libc::c_void,
         map_len: usize,
-        data: *mut f64,
+        data: *mut T,
     },
 }
 
 // SAFETY: the mapping is owned by the `HotArrays` alone (like a `Vec`'s buffer); shared access
 // is read-only, writes need `&mut self`.
-unsafe impl Send for HotArrays {}
+unsafe impl<T: Send> Send for HotArrays<T> {}
 // SAFETY: as above.
-unsafe impl Sync for HotArrays {}
+unsafe impl<T: Sync> Sync for HotArrays<T> {}
 
 #[cfg(target_os = "linux")]
 const HUGE_PAGE: usize = 2 << 20;
 
-impl HotArrays {
+impl<T: Copy> HotArrays<T> {
     /// Room for `capacity` values.
-    pub(crate) fn with_capacity(capacity: usize) -> HotArrays {
+    pub(crate) fn with_capacity(capacity: usize) -> HotArrays<T> {
         #[cfg(target_os = "linux")]
         if let Some(storage) = Self::map(capacity) {
             return HotArrays {
@@ -57,8 +57,8 @@ impl HotArrays {
     }
 
     #[cfg(target_os = "linux")]
-    fn map(capacity: usize) -> Option<Storage> {
-        let bytes = capacity.checked_mul(std::mem::size_of::<f64>())?;
+    fn map(capacity: usize) -> Option<Storage<T>> {
+        let bytes = capacity.checked_mul(std::mem::size_of::<T>())?;
         if bytes < HUGE_PAGE {
             return None;
         }
@@ -97,7 +97,7 @@ impl HotArrays {
     }
 
     /// Appends `x`; returns where it went. Panics beyond the capacity (an internal error).
-    pub(crate) fn push(&mut self, x: &[f64]) -> Range<usize> {
+    pub(crate) fn push(&mut self, x: &[T]) -> Range<usize> {
         let start = self.len;
         assert!(
             start + x.len() <= self.capacity,
@@ -116,7 +116,7 @@ impl HotArrays {
     }
 
     /// Everything appended so far.
-    pub(crate) fn as_slice(&self) -> &[f64] {
+    pub(crate) fn as_slice(&self) -> &[T] {
         match &self.storage {
             Storage::Heap(v) => v,
             #[cfg(target_os = "linux")]
@@ -133,7 +133,7 @@ impl HotArrays {
     }
 }
 
-impl Drop for HotArrays {
+impl<T> Drop for HotArrays<T> {
     fn drop(&mut self) {
         #[cfg(target_os = "linux")]
         if let Storage::Mapped { map, map_len, .. } = self.storage {

@@ -15,6 +15,14 @@ pub(crate) struct EnsState {
     pub(crate) neuron_in: Vec<f64>,
     pub(crate) current: Vec<f64>,
     pub(crate) state: NeuronState,
+    /// [`crate::Precision::F32`]: the neuron state, this step's currents (for a current
+    /// probe), the input and neuron input rounded to `f32` and the decoded values before they
+    /// are widened into `dec_val` (all empty in `F64`, where `state` and `current` are used).
+    pub(crate) state32: NeuronState<f32>,
+    pub(crate) current32: Vec<f32>,
+    pub(crate) input32: Vec<f32>,
+    pub(crate) neuron_in32: Vec<f32>,
+    pub(crate) dec_val32: Vec<f32>,
     pub(crate) out: StepOutput,
     pub(crate) record_current: bool,
     /// Row length of the merged decoders: the distinct decoder columns of every decoded
@@ -62,6 +70,9 @@ pub struct Simulator {
     pub(crate) ens: Vec<EnsState>,
     /// The read-only arrays of every ensemble's step in one allocation (see `crate::hot`).
     pub(crate) hot: super::hot::HotArrays,
+    /// The same arrays in `f32` for [`crate::Precision::F32`] (then `hot` is empty, and the
+    /// other way round).
+    pub(crate) hot32: super::hot::HotArrays<f32>,
     pub(crate) node_in: Vec<Vec<f64>>,
     pub(crate) node_out: Vec<Vec<f64>>,
     pub(crate) conns: Vec<ConnState>,

@@ -8,6 +8,7 @@ use crate::builder::{
 };
 use crate::error::SimError;
 use crate::network::NodeOutput;
+use crate::precision::{round32, Precision};
 
 /// The step being run, for error messages.
 #[derive(Clone, Copy)]
@@ -137,7 +138,7 @@ impl Simulator {
                     *g = Some(at.bad(&c.name, p));
                     return;
                 }
-                filter_update(&c.filter, &self.filt[ci], &cs.value, next);
+                filter_update(model.precision, &c.filter, &self.filt[ci], &cs.value, next);
             }
         };
         let task = EnsembleTask {
@@ -149,6 +150,7 @@ impl Simulator {
             filt_next,
             dec: &self.conn_dec,
             hot: self.hot.as_slice(),
+            hot32: self.hot32.as_slice(),
         };
         let run = |k: usize| {
             let Some(&i) = ens_ids.get(k) else {
@@ -220,6 +222,7 @@ impl Simulator {
             )
             .map_err(|p| at.bad(&c.name, p))?;
             filter_update(
+                model.precision,
                 &c.filter,
                 &self.filt[ci],
                 &cs.value,
@@ -257,14 +260,25 @@ impl Simulator {
                     .value
                     .copy_from_slice(&self.ens[*e].input[p.slice.clone()]),
                 ProbeSource::Voltage(e) => {
-                    let st = &self.ens[*e].state;
+                    let es = &self.ens[*e];
                     for (x, i) in ps.value.iter_mut().zip(p.slice.clone()) {
-                        *x = st.voltage_at(i);
+                        *x = match model.precision {
+                            Precision::F64 => es.state.voltage_at(i),
+                            Precision::F32 => es.state32.voltage_at(i) as f64,
+                        };
                     }
                 }
-                ProbeSource::Current(e) => ps
-                    .value
-                    .copy_from_slice(&self.ens[*e].current[p.slice.clone()]),
+                ProbeSource::Current(e) => match model.precision {
+                    Precision::F64 => ps
+                        .value
+                        .copy_from_slice(&self.ens[*e].current[p.slice.clone()]),
+                    Precision::F32 => {
+                        let c = &self.ens[*e].current32[p.slice.clone()];
+                        for (x, &j) in ps.value.iter_mut().zip(c) {
+                            *x = j as f64;
+                        }
+                    }
+                },
             }
             let record = (step as f64) % p.period_steps < 1.0;
             if record && !p.keep_history {
@@ -283,9 +297,19 @@ impl Simulator {
                         ps.data.data.extend_from_slice(&ps.filt);
                         ps.data.times.push(t);
                     }
-                    let b = 1.0 - a;
-                    for (x, u) in ps.filt.iter_mut().zip(&ps.value) {
-                        *x = a * *x + b * u;
+                    match model.precision {
+                        Precision::F64 => {
+                            let b = 1.0 - a;
+                            for (x, u) in ps.filt.iter_mut().zip(&ps.value) {
+                                *x = a * *x + b * u;
+                            }
+                        }
+                        Precision::F32 => {
+                            let (a, b) = lowpass32(*a);
+                            for (x, &u) in ps.filt.iter_mut().zip(&ps.value) {
+                                *x = (a * *x as f32 + b * u as f32) as f64;
+                            }
+                        }
                     }
                 }
                 f => {
@@ -296,6 +320,9 @@ impl Simulator {
                     }
                     let value = &ps.value;
                     f.step(w, &ps.filt, &mut ps.filt_next, |i| value[i]);
+                    if model.precision == Precision::F32 {
+                        round_all(&mut ps.filt_next);
+                    }
                     std::mem::swap(&mut ps.filt, &mut ps.filt_next);
                 }
             }
@@ -432,13 +459,47 @@ pub(crate) fn lowpass_update(a: f64, x: &[f64], u: &[f64], next: &mut [f64]) {
     }
 }
 
-/// One step of a connection's filter from this step's value `u`: Lowpass by
-/// [`lowpass_update`], the others by [`Filter::step`] (the state buffers `[y | X]`).
+/// [`Precision::F32`]'s Lowpass coefficients: `a` and `1 − a` (formed in f64), each rounded
+/// once to f32.
+#[inline(always)]
+pub(crate) fn lowpass32(a: f64) -> (f32, f32) {
+    (a as f32, (1.0 - a) as f32)
+}
+
+/// Rounds every value of a filter state to f32 ([`Precision::F32`]'s state after a step of a
+/// filter other than Lowpass, which steps in f64).
 #[inline]
-pub(crate) fn filter_update(f: &Filter, x: &[f64], u: &[f64], next: &mut [f64]) {
-    match f {
-        Filter::Lowpass { a } => lowpass_update(*a, x, u, next),
-        f => f.step(u.len(), x, next, |i| u[i]),
+pub(crate) fn round_all(x: &mut [f64]) {
+    for v in x.iter_mut() {
+        *v = round32(*v);
+    }
+}
+
+/// One step of a connection's filter from this step's value `u`: Lowpass by
+/// [`lowpass_update`] (in [`Precision::F32`]: `a·X + (1 − a)·u` in f32, Nengo's `OneX`
+/// operations), the others by [`Filter::step`] (the state buffers `[y | X]`; in F32 their
+/// result rounded to f32 once).
+#[inline]
+pub(crate) fn filter_update(
+    precision: Precision,
+    f: &Filter,
+    x: &[f64],
+    u: &[f64],
+    next: &mut [f64],
+) {
+    match (precision, f) {
+        (Precision::F64, Filter::Lowpass { a }) => lowpass_update(*a, x, u, next),
+        (Precision::F32, Filter::Lowpass { a }) => {
+            let (a, b) = lowpass32(*a);
+            for ((n, &x), &u) in next.iter_mut().zip(x).zip(u) {
+                *n = (a * x as f32 + b * u as f32) as f64;
+            }
+        }
+        (Precision::F64, f) => f.step(u.len(), x, next, |i| u[i]),
+        (Precision::F32, f) => {
+            f.step(u.len(), x, next, |i| u[i]);
+            round_all(next);
+        }
     }
 }
 
@@ -452,6 +513,8 @@ pub(crate) struct EnsembleTask<'a> {
     filt_next: super::team::SharedMut<Vec<f64>>,
     /// `Simulator::hot`.
     hot: &'a [f64],
+    /// `Simulator::hot32`.
+    hot32: &'a [f32],
     /// `Simulator::conn_dec`.
     dec: &'a [Vec<(usize, f64)>],
 }
@@ -476,6 +539,10 @@ impl EnsembleTask<'_> {
             }
         }
         let Some(t) = &e.neuron else { return };
+        if model.precision == Precision::F32 {
+            // SAFETY: the caller's guarantee, passed on
+            return unsafe { self.step_ensemble_f32(i, st, t.as_ref()) };
+        }
         let extra = if e.has_neuron_input {
             Some(st.neuron_in.as_slice())
         } else {
@@ -524,6 +591,83 @@ impl EnsembleTask<'_> {
                     let (col, f) = dec[k];
                     f * st.dec_val[col]
                 }),
+            }
+        }
+    }
+
+    /// [`EnsembleTask::step_ensemble`] after the inputs, in [`Precision::F32`]: the input and
+    /// neuron input rounded to f32, encode + step + decode in f32 on `hot32` and `state32`, the
+    /// decoded values widened (exactly) into `dec_val`, the outgoing Lowpass filters in f32.
+    ///
+    /// # Safety
+    /// As [`EnsembleTask::step_ensemble`].
+    unsafe fn step_ensemble_f32(
+        &self,
+        i: usize,
+        st: &mut EnsState,
+        t: &dyn crate::neurons::NeuronType,
+    ) {
+        let model = self.model;
+        let dt = model.dt;
+        let e = &model.ensembles[i];
+        st.input32.clear();
+        st.input32.extend(st.input.iter().map(|&x| x as f32));
+        let extra = if e.has_neuron_input {
+            st.neuron_in32.clear();
+            st.neuron_in32
+                .extend(st.neuron_in.iter().map(|&x| x as f32));
+            Some(st.neuron_in32.as_slice())
+        } else {
+            None
+        };
+        let (bias, enc_t) = (&self.hot32[st.bias.clone()], &self.hot32[st.enc_t.clone()]);
+        if st.record_current {
+            crate::neurons::encode(bias, enc_t, &st.input32, extra, &mut st.current32);
+            t.step_f32(dt, &st.current32, &mut st.state32, &mut st.out);
+        } else {
+            t.step_encoded_f32(
+                model.cpu,
+                dt,
+                bias,
+                enc_t,
+                &st.input32,
+                extra,
+                &mut st.current32,
+                &mut st.state32,
+                &mut st.out,
+            );
+        }
+        if st.dec_width > 0 {
+            let h = t.amplitude() / dt;
+            decode(
+                &self.hot32[st.dec_w.clone()],
+                st.dec_width,
+                &st.out,
+                h,
+                &mut st.dec_val32,
+            );
+            for (v, &x) in st.dec_val.iter_mut().zip(&st.dec_val32) {
+                *v = x as f64;
+            }
+        }
+        for &ci in &self.outgoing[i] {
+            // SAFETY: the caller's guarantee: this task alone writes this entry
+            let next = unsafe { &mut *self.filt_next.at(ci) };
+            let dec = &self.dec[ci];
+            match &model.connections[ci].filter {
+                Filter::Lowpass { a } => {
+                    let (a, b) = lowpass32(*a);
+                    for ((n, &x), &(col, f)) in next.iter_mut().zip(&self.filt[ci]).zip(dec) {
+                        *n = (a * x as f32 + b * (f * st.dec_val[col]) as f32) as f64;
+                    }
+                }
+                filter => {
+                    filter.step(dec.len(), &self.filt[ci], next, |k| {
+                        let (col, f) = dec[k];
+                        f * st.dec_val[col]
+                    });
+                    round_all(next);
+                }
             }
         }
     }

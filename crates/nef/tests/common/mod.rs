@@ -14,6 +14,7 @@ pub fn opts(threads: usize) -> SimOptions {
             cache: CachePolicy::Disabled,
             progress: None,
             cancel: None,
+            ..Default::default()
         },
     }
 }

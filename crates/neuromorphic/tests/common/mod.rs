@@ -12,6 +12,7 @@ pub fn no_cache() -> BuildOptions {
         cache: CachePolicy::Disabled,
         progress: None,
         cancel: None,
+        ..Default::default()
     }
 }
 

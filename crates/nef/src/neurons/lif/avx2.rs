@@ -134,7 +134,7 @@ impl LifStep {
         debug_assert!(!PACKED || self.min_voltage.to_bits() == 0);
         let spiked = &mut out.spiked;
         spiked.clear();
-        let mut sc = take_scratch();
+        let mut sc = take_scratch::<f64>();
         let LifScratch {
             js,
             idx,
@@ -146,7 +146,7 @@ impl LifStep {
             ..
         } = &mut *sc;
         let vs = &mut state.voltage[..n];
-        let rs = refractory_part::<PACKED>(&mut state.refractory_time, 0..n);
+        let rs = refractory_part::<_, PACKED>(&mut state.refractory_time, 0..n);
         let dt = _mm256_set1_pd(self.dt);
         let whole_max = _mm256_set1_pd(self.whole_rn_max);
         let k_full = _mm256_set1_pd(self.k_full);
@@ -158,7 +158,7 @@ impl LifStep {
         for (b, vb) in vs.chunks_mut(BLOCK).enumerate() {
             let start = b * BLOCK;
             let m = vb.len();
-            let rb = refractory_part::<PACKED>(rs, start..start + m);
+            let rb = refractory_part::<_, PACKED>(rs, start..start + m);
             let m4 = m & !3;
             let (mut count, mut partials) = (0usize, 0usize);
             let mut base = _mm_setzero_si128();

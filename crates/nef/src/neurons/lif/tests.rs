@@ -461,3 +461,181 @@ fn spiking_lif_mean_rate_matches_rate_curve() {
         );
     }
 }
+
+type Variant32 = fn(&Lif, f64, &[f32], &mut NeuronState<f32>, &mut StepOutput);
+
+/// Every compiled `f32` variant of the LIF step this CPU can run.
+fn kernel_variants_f32() -> Vec<(&'static str, Variant32)> {
+    let mut variants: Vec<(&str, Variant32)> = vec![("portable f32", |l, dt, j, st, o| {
+        l.step_impl_t::<f32, PortableCompact>(dt, j, st, o)
+    })];
+    #[cfg(target_arch = "x86_64")]
+    {
+        if CpuFeatures::detect().has_avx2_fma() {
+            // SAFETY: guarded by the feature check
+            variants.push(("avx2 f32", |l, dt, j, st, o| unsafe {
+                l.step_t_avx2(dt, j, st, o)
+            }));
+        }
+        if CpuFeatures::detect().has_avx512() {
+            // SAFETY: guarded by the feature check
+            variants.push(("avx512 f32", |l, dt, j, st, o| unsafe {
+                l.step_avx512::<f32>(dt, j, st, o)
+            }));
+        }
+    }
+    variants.push(("dispatch f32", |l, dt, j, st, o| {
+        l.step_on_f32(CpuFeatures::detect(), dt, j, st, o)
+    }));
+    variants
+}
+
+/// The `f32` kernels (portable, AVX2 8-lane, AVX-512 16-lane build) against the scalar
+/// `step_one::<f32>` neuron by neuron, bit for bit, in both layouts: partial steps, spikes,
+/// clamps, refractory edges and voltages above threshold.
+#[test]
+fn every_f32_kernel_variant_matches_the_f32_scalar_reference_bit_for_bit() {
+    use rand::{Rng, SeedableRng};
+    let dt = 0.001;
+    for (case, min_voltage) in [-0.3f64, 0.0].into_iter().enumerate() {
+        let lif = Lif {
+            min_voltage,
+            ..Lif::default()
+        };
+        let c = lif.consts_t::<f32>(dt);
+        assert!(c.small);
+        let dt32 = dt as f32;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11 + case as u64);
+        let n = 777;
+        let mut r0: Vec<f32> = (0..n).map(|_| rng.random_range(-0.001..0.003)).collect();
+        for (k, e) in [dt32, 2.0 * dt32].into_iter().enumerate() {
+            for (m, r) in [e.next_down(), e, e.next_up()].into_iter().enumerate() {
+                r0[5 + 11 * (3 * k + m)] = r;
+            }
+        }
+        let packed = min_voltage == 0.0;
+        let v0: Vec<f32> = (0..n)
+            .map(|i| match i {
+                _ if packed && r0[i] >= dt32 => 0.0,
+                _ if i % 97 == 0 => 1.7,
+                _ if packed => rng.random_range(0.0..1.0),
+                _ => rng.random_range(-0.3..1.0),
+            })
+            .collect();
+        let currents: Vec<Vec<f32>> = (0..300)
+            .map(|_| (0..n).map(|_| rng.random_range(-3.0..40.0)).collect())
+            .collect();
+        // reference: step_one in f32 on the separate layout
+        let (mut rv, mut rr) = (v0.clone(), r0.clone());
+        let ref_spikes: Vec<Vec<u32>> = currents
+            .iter()
+            .map(|j| {
+                (0..n as u32)
+                    .filter(|&i| {
+                        let i = i as usize;
+                        c.step_one(j[i], &mut rv[i], &mut rr[i])
+                    })
+                    .collect()
+            })
+            .collect();
+        let start = if packed {
+            NeuronState {
+                voltage: (0..n)
+                    .map(|i| if r0[i] >= dt32 { -r0[i] } else { v0[i] })
+                    .collect(),
+                refractory_time: Vec::new(),
+                layout: StateLayout::PackedLif,
+            }
+        } else {
+            NeuronState {
+                voltage: v0.clone(),
+                refractory_time: r0.clone(),
+                layout: StateLayout::Separate,
+            }
+        };
+        let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        let expect_r: Vec<f32> = rr
+            .iter()
+            .map(|&r| if !packed || r >= dt32 { r } else { 0.0 })
+            .collect();
+        for (name, f) in kernel_variants_f32() {
+            let mut st = start.clone();
+            let mut out = StepOutput::default();
+            for (k, j) in currents.iter().enumerate() {
+                f(&lif, dt, j, &mut st, &mut out);
+                assert_eq!(out.spiked, ref_spikes[k], "{name}, case {case}: step {k}");
+            }
+            let v: Vec<f32> = (0..n).map(|i| st.voltage_at(i)).collect();
+            let r: Vec<f32> = (0..n).map(|i| st.refractory_time_at(i)).collect();
+            assert_eq!(bits(&v), bits(&rv), "{name}, case {case}: voltage");
+            assert_eq!(bits(&r), bits(&expect_r), "{name}, case {case}: refractory");
+        }
+        assert!(ref_spikes.iter().map(Vec::len).sum::<usize>() > 10_000);
+    }
+}
+
+/// The fused `f32` encode + step (0–4 dimensions and the general path) gives the same bits as
+/// the `f32` encode followed by the `f32` step.
+#[test]
+fn fused_f32_step_is_bit_identical_to_encode_then_step() {
+    use rand::{Rng, SeedableRng};
+    let lif = Lif::default();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+    let n = 1001;
+    for d in 0..=5 {
+        let bias: Vec<f32> = (0..n).map(|_| rng.random_range(-2.0..3.0)).collect();
+        let enc: Vec<f32> = (0..n * d).map(|_| rng.random_range(-8.0..8.0)).collect();
+        let v0: Vec<f32> = (0..n).map(|_| rng.random()).collect();
+        let (mut a, mut b) = (NeuronState::separate(v0.clone()), NeuronState::separate(v0));
+        let (mut oa, mut ob) = (StepOutput::default(), StepOutput::default());
+        let mut cur = Vec::new();
+        let mut total = 0;
+        for step in 0..300 {
+            let u: Vec<f32> = (0..d)
+                .map(|k| ((step * (k + 1)) as f32 * 0.01).sin())
+                .collect();
+            lif.step_encoded_f32(
+                CpuFeatures::detect(),
+                0.001,
+                &bias,
+                &enc,
+                &u,
+                None,
+                &mut cur,
+                &mut a,
+                &mut oa,
+            );
+            let mut j = Vec::new();
+            encode(&bias, &enc, &u, None, &mut j);
+            lif.step_f32(0.001, &j, &mut b, &mut ob);
+            assert_eq!(oa.spiked, ob.spiked, "d = {d}, step {step}");
+            total += oa.spiked.len();
+        }
+        assert!(total > 500, "d = {d}: {total} spikes");
+        let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&a.voltage), bits(&b.voltage), "d = {d}");
+    }
+}
+
+/// The `f32` step follows the `f64` one on the verified single-neuron trace (the analytic
+/// values of `lif_trace_matches_reference_note`) to f32 accuracy.
+#[test]
+fn f32_lif_trace_matches_the_reference_note_to_f32_accuracy() {
+    let lif = Lif::default();
+    let dt = 0.001;
+    let mut s32 = NeuronState::separate(vec![0.22944f32]);
+    let mut s64 = NeuronState::separate(vec![0.22944f64]);
+    let (mut o32, mut o64) = (StepOutput::default(), StepOutput::default());
+    for (k, j) in [0.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0]
+        .into_iter()
+        .enumerate()
+    {
+        lif.step_f32(dt, &[j as f32], &mut s32, &mut o32);
+        lif.step(dt, &[j], &mut s64, &mut o64);
+        assert_eq!(o32.spiked, o64.spiked, "step {k}");
+        let (v32, v64) = (s32.voltage_at(0) as f64, s64.voltage_at(0));
+        assert!((v32 - v64).abs() < 1e-6, "step {k}: {v32} vs {v64}");
+        let (r32, r64) = (s32.refractory_time_at(0) as f64, s64.refractory_time_at(0));
+        assert!((r32 - r64).abs() < 1e-9, "step {k}: r {r32} vs {r64}");
+    }
+}
