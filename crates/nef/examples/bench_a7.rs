@@ -2,7 +2,7 @@
 //! into ensemble 0, a chain ens_i → ens_{i+1} (Lowpass 5 ms), a recurrent connection on each
 //! ensemble (τ = 0.1 s, transform 0.5) and a decoded probe per ensemble (τ = 10 ms), 1 ms steps.
 //!
-//! `cargo run --release -p nef --example bench_a7 -- --threads N --seconds S [--no-cache]`
+//! `cargo run --release -p nef --example bench_a7 -- --threads N --seconds S [--no-cache] [--precision 32|64]`
 //! Last line: one JSON object with build_s, ms_per_step, threads, neurons, ...
 
 use clap::Parser;
@@ -29,10 +29,17 @@ struct Args {
     /// Network seed.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Float precision of the simulation: 64 (default) or 32 (Nengo's `precision.bits`).
+    #[arg(long, default_value = "64")]
+    precision: String,
 }
 
 fn main() {
     let args = Args::parse();
+    let precision: Precision = args.precision.parse().unwrap_or_else(|e| {
+        eprintln!("--precision: {e}");
+        std::process::exit(2)
+    });
     let mut net = Network::new();
     let stim = net.add_node(Node::time(4, |t| {
         let s = (2.0 * std::f64::consts::PI * t).sin();
@@ -83,7 +90,7 @@ fn main() {
                 cache,
                 progress: None,
                 cancel: None,
-                ..Default::default()
+                precision,
             },
         },
     )
@@ -115,6 +122,7 @@ fn main() {
             "steps": steps,
             "ms_per_step": run_s * 1e3 / steps.max(1) as f64,
             "threads": threads_used,
+            "precision": precision.bits(),
             "neurons": n,
             "neuron_updates_per_s": c.neuron_updates as f64 / run_s,
             "mean_rate_hz": c.spikes as f64 / (n as f64 * steps as f64 * 0.001),

@@ -357,7 +357,14 @@ impl Lif {
         state: &mut NeuronState<f32>,
         out: &mut StepOutput,
     ) {
-        self.step_impl_t::<f32, X86Compact>(dt, j, state, out)
+        let c = self.consts_t::<f32>(dt);
+        if c.small && state.layout == StateLayout::PackedLif {
+            // SAFETY: this function's caller guarantees AVX2, FMA and POPCNT; the state is
+            // packed, so min_voltage is +0 (`check_layout`)
+            unsafe { c.run_avx2_packed(j.len(), &avx2::Given32(j), state, out) }
+        } else {
+            c.run::<X86Compact>(j.len(), |i| j[i], state, out)
+        }
     }
 
     /// [`Lif::step_encoded_impl`] in `f32` compiled for AVX2 + FMA (8 lanes).
@@ -375,7 +382,32 @@ impl Lif {
         state: &mut NeuronState<f32>,
         out: &mut StepOutput,
     ) {
-        self.step_encoded_impl::<f32, X86Compact>(dt, bias, enc_t, u, extra, current, state, out)
+        use avx2::Encoded32;
+        let c = self.consts_t::<f32>(dt);
+        let n = bias.len();
+        macro_rules! fused_avx2 {
+            ($d:literal) => {{
+                let src = Encoded32::<$d> {
+                    bias,
+                    cols: std::array::from_fn(|k| &enc_t[k * n..(k + 1) * n]),
+                    u: u.try_into().expect("input of size D"),
+                };
+                // SAFETY: this function's caller guarantees AVX2, FMA and POPCNT; the state
+                // is packed, so min_voltage is +0 (`check_layout`)
+                unsafe { c.run_avx2_packed(n, &src, state, out) }
+            }};
+        }
+        let packed = state.layout == StateLayout::PackedLif;
+        match (c.small && packed, u.len(), extra) {
+            (true, 0, None) => fused_avx2!(0),
+            (true, 1, None) => fused_avx2!(1),
+            (true, 2, None) => fused_avx2!(2),
+            (true, 3, None) => fused_avx2!(3),
+            (true, 4, None) => fused_avx2!(4),
+            _ => self.step_encoded_impl::<f32, X86Compact>(
+                dt, bias, enc_t, u, extra, current, state, out,
+            ),
+        }
     }
 
     /// [`Lif::step_encoded_impl`] in `f32` compiled for AVX-512 (16 lanes).

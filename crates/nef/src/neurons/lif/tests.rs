@@ -586,7 +586,15 @@ fn fused_f32_step_is_bit_identical_to_encode_then_step() {
         let bias: Vec<f32> = (0..n).map(|_| rng.random_range(-2.0..3.0)).collect();
         let enc: Vec<f32> = (0..n * d).map(|_| rng.random_range(-8.0..8.0)).collect();
         let v0: Vec<f32> = (0..n).map(|_| rng.random()).collect();
-        let (mut a, mut b) = (NeuronState::separate(v0.clone()), NeuronState::separate(v0));
+        // the packed layout (the hand-written AVX2 f32 kernel) for even d, separate for odd
+        let start = if d % 2 == 0 {
+            lif.init_state(v0.iter().map(|&v| v as f64).collect())
+                .to_precision::<f32>()
+        } else {
+            NeuronState::separate(v0)
+        };
+        assert_eq!(start.layout == StateLayout::PackedLif, d % 2 == 0);
+        let (mut a, mut b) = (start.clone(), start);
         let (mut oa, mut ob) = (StepOutput::default(), StepOutput::default());
         let mut cur = Vec::new();
         let mut total = 0;
