@@ -2,7 +2,7 @@
 //! 22 coupling ensembles of N LIF neurons each (2000: 76,000 neurons), S seconds at 1 ms, drives
 //! (3, 3), on the CPU backend with T threads.
 //!
-//! `cargo run --release -p cpg --example bench_paper -- --neurons 2000 --seconds 10 --threads 2 [--no-cache] [--repeat K]`
+//! `cargo run --release -p cpg --example bench_paper -- --neurons 2000 --seconds 10 --threads 2 [--no-cache] [--repeat K] [--precision 32|64]`
 //!
 //! Prints a few human lines, then, as the last line, one JSON object with `build_s` (network
 //! description + decoder solves), `run_s` (the stepping loop, closed-loop style: drives set and
@@ -54,6 +54,9 @@ struct Args {
     /// same spike count.
     #[arg(long, default_value_t = 1)]
     repeat: usize,
+    /// Float precision of the simulation: 64 (default) or 32 (Nengo's `precision.bits`).
+    #[arg(long, default_value_t = 64)]
+    precision: u32,
 }
 
 fn main() -> ExitCode {
@@ -84,6 +87,8 @@ fn real_main(args: &Args) -> Result<(), String> {
     if args.repeat == 0 {
         return Err("--repeat 0: expected an integer >= 1".into());
     }
+    let precision =
+        nef::Precision::from_bits(args.precision).map_err(|e| format!("--precision: {e}"))?;
     let mut params = CpgParams::from_preset(preset);
     params.network.neurons_per_ensemble = args.neurons;
     let initial = match preset {
@@ -110,6 +115,7 @@ fn real_main(args: &Args) -> Result<(), String> {
                     s2.store(k, Ordering::Relaxed);
                 })),
                 cancel: None,
+                precision,
             },
         }),
         ..Default::default()
@@ -187,6 +193,7 @@ fn real_main(args: &Args) -> Result<(), String> {
         "neurons_total": model.neurons_total(),
         "seconds": args.seconds,
         "threads": threads,
+        "precision": args.precision,
         "cache": !args.no_cache,
         "build_s": build_s,
         "solve_s": stats.solve_s,

@@ -73,6 +73,10 @@ struct Args {
     /// Simulator of the spiking model.
     #[arg(long, value_enum, default_value = "cpu")]
     backend: BackendKind,
+    /// Float precision of the spiking model on the CPU backend: 64 (default) or 32 (Nengo's
+    /// `precision.bits`).
+    #[arg(long, default_value_t = 64)]
+    precision: u32,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -146,8 +150,19 @@ fn real_main(args: &Args) -> Result<(), String> {
             if args.threads == Some(0) {
                 return Err("--threads 0: expected an integer >= 1".into());
             }
+            let precision = nef::Precision::from_bits(args.precision)
+                .map_err(|e| format!("--precision: {e}"))?;
+            if precision != nef::Precision::F64 && args.backend != BackendKind::Cpu {
+                return Err(format!(
+                    "--precision {}: only the cpu backend has a float precision (the chip models \
+                     are fixed point)",
+                    args.precision
+                ));
+            }
             let backend = match args.backend {
-                BackendKind::Cpu => BackendChoice::cpu(args.threads, CachePolicy::FromEnv),
+                BackendKind::Cpu => {
+                    BackendChoice::cpu_with_precision(args.threads, CachePolicy::FromEnv, precision)
+                }
                 BackendKind::Loihi => {
                     BackendChoice::Custom(neuromorphic::loihi_backend(Default::default()))
                 }
@@ -194,6 +209,7 @@ fn real_main(args: &Args) -> Result<(), String> {
         "model": format!("{:?}", args.model).to_lowercase(),
         "backend": if args.model == ModelKind::Spiking { serde_json::json!(format!("{:?}", args.backend).to_lowercase()) } else { serde_json::Value::Null },
         "neurons": if args.model == ModelKind::Spiking { serde_json::json!(args.neurons) } else { serde_json::Value::Null },
+        "precision": if args.model == ModelKind::Spiking && args.backend == BackendKind::Cpu { serde_json::json!(args.precision) } else { serde_json::Value::Null },
         "drive": [drives.left, drives.right],
         "seconds": args.seconds,
         "dt_s": args.dt,

@@ -40,13 +40,23 @@ impl BackendChoice {
     /// The CPU simulator with `threads` worker threads (`None` = all cores) and this decoder
     /// cache, without progress reports.
     pub fn cpu(threads: Option<usize>, cache: CachePolicy) -> Self {
+        Self::cpu_with_precision(threads, cache, nef::Precision::F64)
+    }
+
+    /// [`BackendChoice::cpu`] stepping in `precision` (`nef::Precision::F32`: Nengo's
+    /// `precision.bits = 32`).
+    pub fn cpu_with_precision(
+        threads: Option<usize>,
+        cache: CachePolicy,
+        precision: nef::Precision,
+    ) -> Self {
         BackendChoice::Cpu(nef::SimOptions {
             threads,
             build: nef::BuildOptions {
                 cache,
                 progress: None,
                 cancel: None,
-                ..Default::default()
+                precision,
             },
         })
     }
