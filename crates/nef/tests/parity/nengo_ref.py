@@ -106,6 +106,16 @@ def _same_len(key_a, a, key_b, b):
         )
 
 
+def _precision(args):
+    """Optional key 'precision': 32 or 64 (Nengo's rc precision.bits; default 64). Sets it for
+    this process (one request per process) and returns the float dtype."""
+    bits = args.get("precision", 64)
+    if bits not in (32, 64) or isinstance(bits, bool):
+        raise InputError(f"key 'precision' = {bits!r} must be 32 or 64")
+    nengo.rc["precision"]["bits"] = str(bits)
+    return np.float32 if bits == 32 else np.float64
+
+
 def _lif_params(args):
     tau_rc = _number(args, "tau_rc", low=0.0, low_open=True)
     tau_ref = _number(args, "tau_ref", low=0.0)
@@ -164,13 +174,15 @@ def cmd_lif_trace(args):
     v0 = _array(args, "v0", 1)
     n = v0.shape[0]
     currents = _array(args, "currents", 2, shape=(None, n))
+    dtype = _precision(args)
     lif = nengo.LIF(tau_rc=tau_rc, tau_ref=tau_ref, min_voltage=min_voltage)
-    voltage = v0.copy()
-    refractory_time = np.zeros(n, dtype=np.float64)
-    output = np.zeros(n, dtype=np.float64)
+    # the simulator's signals in the rc precision (its LIF step is this NumPy code on them)
+    voltage = v0.astype(dtype)
+    refractory_time = np.zeros(n, dtype=dtype)
+    output = np.zeros(n, dtype=dtype)
     vs, rs, ss = [], [], []
     for step_j in currents:
-        J = np.array(step_j, dtype=np.float64)
+        J = np.array(step_j, dtype=dtype)
         lif.step(dt, J, output, voltage, refractory_time)
         vs.append(voltage.tolist())
         rs.append(refractory_time.tolist())
@@ -329,7 +341,13 @@ def cmd_decoders(args):
     solvers = {"LstsqL2": nengo.solvers.LstsqL2, "LstsqL2nz": nengo.solvers.LstsqL2nz}
     if solver not in solvers:
         raise InputError(f"key 'solver' = {solver!r} must be one of {sorted(solvers)}")
+    dtype = _precision(args)
+    if dtype is np.float32:
+        # the builder's targets are in the rc precision (get_targets), the solve in float64,
+        # and the decoder signal is float32
+        Y = Y.astype(np.float32)
     X, info = solvers[solver](reg=reg)(A, Y)
+    X = X.astype(dtype)
     return {"decoders": _floats(X), "rmses": _floats(np.atleast_1d(info["rmses"]))}
 
 
@@ -525,6 +543,7 @@ def cmd_channel_rmse(args):
     seconds = _number(args, "seconds", low=0.0, low_open=True, high=1000.0)
     t_skip = _number(args, "t_skip", low=0.0)
     neuron_type = _neuron_type(args["neuron_type"]) if "neuron_type" in args else None
+    _precision(args)
     steps = int(round(seconds / dt))
     if steps < 1:
         raise InputError(f"key 'seconds' = {seconds!r} is shorter than one step (dt = {dt!r})")

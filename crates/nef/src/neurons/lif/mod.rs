@@ -45,7 +45,8 @@ impl Lif {
             tau_rc: t(self.tau_rc),
             tau_ref: t(self.tau_ref),
             min_voltage: t(self.min_voltage),
-            k_full: t((-dt / self.tau_rc).exp_m1()),
+            // in T, as Nengo forms it (the same bits as before for f64)
+            k_full: (-(t(dt) / t(self.tau_rc))).exp_m1(),
             whole_rn_max: whole_rn_max_t(t(dt)),
             small: dt * inv_tau_rc <= crate::fastmath::SMALL_ARG_MAX,
         }
