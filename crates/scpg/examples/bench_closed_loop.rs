@@ -1,8 +1,9 @@
 //! Benchmark of the closed loop: the default scenario (S5, barrier with heading control) at a
 //! given neuron count and length, no outputs written. Prints one JSON line.
 //!
-//! `cargo run --release -p scpg --example bench_closed_loop -- --neurons 2000 --seconds 20`
-//! (`--model maths` times the ODE brain instead; `--scenario NAME` another built-in scenario).
+//! `cargo run --release -p scpg --example bench_closed_loop -- --neurons 2000 --seconds 20 [--precision 32]`
+//! (`--model maths` times the ODE brain instead; `--scenario NAME` another built-in scenario;
+//! `--precision` sets `cpg.precision`).
 
 use clap::Parser;
 use std::sync::atomic::AtomicBool;
@@ -21,6 +22,9 @@ struct Args {
     /// Built-in scenario.
     #[arg(long, default_value = scpg::builtin::DEFAULT)]
     scenario: String,
+    /// Float bits of the spiking CPG (`cpg.precision`): 64 or 32.
+    #[arg(long, default_value_t = 64)]
+    precision: u32,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -31,6 +35,7 @@ fn main() -> anyhow::Result<()> {
         format!("cpg.model={}", a.model),
         format!("cpg.neurons_per_ensemble={}", a.neurons),
         format!("duration_s={}", a.seconds),
+        format!("cpg.precision={}", a.precision),
     ];
     let file = format!("scenarios/{}.toml", a.scenario);
     let scn = scpg::Scenario::from_toml_str(text, &file, &set)?;
@@ -47,6 +52,7 @@ fn main() -> anyhow::Result<()> {
         "run_s": s.run_s,
         "neurons_total": s.neurons_total,
         "backend": s.backend,
+        "precision": s.precision,
         "complete": s.complete,
         "threads": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
     });

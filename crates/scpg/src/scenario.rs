@@ -119,6 +119,9 @@ pub struct CpgSection {
     pub neurons_per_ensemble: usize,
     /// Simulator of the spiking network: `cpu`, `loihi` or `spinnaker` (spiking model only).
     pub backend: BackendKind,
+    /// Float bits of the spiking network on the `cpu` backend: 64 (default) or 32 (Nengo's
+    /// `precision.bits`; `nef::Precision`). Ignored by the maths model.
+    pub precision: u32,
     /// How the oscillators start.
     pub initial: InitialKind,
     /// Radius of the random initial disc (state units).
@@ -134,6 +137,7 @@ impl Default for CpgSection {
             preset: Preset::Paper,
             neurons_per_ensemble: 300,
             backend: BackendKind::Cpu,
+            precision: 64,
             initial: InitialKind::Random,
             initial_radius: 0.1,
             params: toml::Table::new(),
@@ -717,6 +721,7 @@ impl Scenario {
         // [cpg]: cpg.neurons_per_ensemble and cpg.params, both checked by CpgParams::validate.
         let params = self.cpg_params(file)?;
         c.range("cpg.initial_radius", self.cpg.initial_radius, 1e-6, 10.0)?;
+        self.check_precision(&c)?;
         self.check_drive(&c)?;
         let n_osc = params.n_oscillators();
         self.check_perturbations(&c, n_osc)?;
@@ -740,6 +745,30 @@ impl Scenario {
             )?;
         }
         self.check_build_memory(&c, &params)
+    }
+
+    /// `cpg.precision`: 32 or 64; 32 only where there is a float simulator (the `cpu` backend;
+    /// the chip models are fixed point).
+    fn check_precision(&self, c: &Checks) -> Result<(), ScenarioError> {
+        let bits = self.cpg.precision;
+        if nef::Precision::from_bits(bits).is_err() {
+            return Err(c.err("cpg.precision", bits.to_string(), "32 or 64"));
+        }
+        if bits == 32 && self.cpg.model == CpgModel::Spiking && self.cpg.backend != BackendKind::Cpu
+        {
+            return Err(c.err(
+                "cpg.precision",
+                bits.to_string(),
+                "64 with cpg.backend = loihi or spinnaker (fixed-point chip models); 32 needs \
+                 cpg.backend = cpu",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The precision the spiking network steps in (`cpg.precision`, checked by `validate`).
+    pub fn precision(&self) -> nef::Precision {
+        nef::Precision::from_bits(self.cpg.precision).unwrap_or_default()
     }
 
     /// The spiking networks this scenario builds (`cpg.neurons_per_ensemble` for the spiking
@@ -1120,6 +1149,39 @@ mod tests {
             .to_string();
         assert!(
             e.contains("cpg.params.convergence") && e.contains("> 0"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn precision_key_takes_32_or_64_and_names_the_key() {
+        let s = Scenario::from_toml_str("", "f.toml", &[]).unwrap();
+        assert_eq!(s.precision(), nef::Precision::F64);
+        let s = Scenario::from_toml_str(
+            "[cpg]\nmodel = \"spiking\"\n",
+            "f.toml",
+            &["cpg.precision=32".into()],
+        )
+        .unwrap();
+        assert_eq!(s.precision(), nef::Precision::F32);
+        for bits in ["16", "0", "128"] {
+            let e = Scenario::from_toml_str("", "f.toml", &[format!("cpg.precision={bits}")])
+                .unwrap_err()
+                .to_string();
+            assert_eq!(
+                e,
+                format!("f.toml: key `cpg.precision` = {bits} is out of range (allowed: 32 or 64)")
+            );
+        }
+        let e = Scenario::from_toml_str(
+            "[cpg]\nmodel = \"spiking\"\nbackend = \"loihi\"\nprecision = 32\n",
+            "f.toml",
+            &[],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("cpg.precision") && e.contains("= 32") && e.contains("cpg.backend = cpu"),
             "{e}"
         );
     }

@@ -500,7 +500,7 @@ pub fn build_cpg(
                 cache: nef::CachePolicy::FromEnv,
                 progress: solved,
                 cancel,
-                ..Default::default()
+                precision: scn.precision(),
             };
             let backend = match scn.cpg.backend {
                 BackendKind::Cpu => cpg::BackendChoice::Cpu(nef::SimOptions {

@@ -214,6 +214,9 @@ pub struct Summary {
     pub neurons_total: usize,
     /// Backend that computed the CPG (`maths-rk4`, `cpu`, `loihi`, `spinnaker`).
     pub backend: CpgBackend,
+    /// Float bits the brain computed in: `cpg.precision` (64 or 32) for the spiking network on
+    /// the CPU, 64 for the maths model (RK4 in f64), `null` for the fixed-point chip models.
+    pub precision: Option<u32>,
     /// A chip model's figures (`setup_wall_s`, `execution_wall_s`, `host_io_wall_s`,
     /// `modelled_chip_s`, `energy_model_*_j` — a model of event counts × published per-event
     /// energies, not a measurement); `null` for the CPU and maths models.
@@ -542,6 +545,11 @@ pub fn summarize(out: &RunOutcome, scn: &Scenario) -> Summary {
         neurons_per_ensemble: rec.params.network.neurons_per_ensemble,
         neurons_total: out.neurons_total,
         backend: out.backend,
+        precision: match out.backend {
+            CpgBackend::MathsRk4 => Some(64),
+            CpgBackend::Spiking(crate::scenario::BackendKind::Cpu) => Some(scn.cpg.precision),
+            CpgBackend::Spiking(_) => None,
+        },
         backend_report: out.backend_report.map(BackendReportJson::from),
         build_s: out.build_s,
         run_s: out.run_s,
