@@ -168,3 +168,44 @@ fn f32_from_model_and_portable_kernels_give_the_same_bits() {
         run(&net, &probes, opts32(1, Precision::F64), 300).0
     );
 }
+
+/// A node value beyond the f32 range (finite in f64, ±inf in an f32 state, then NaN) is a
+/// typed error naming the node in F32, never passed on; in F64 it is a valid value.
+#[test]
+fn f32_refuses_values_outside_the_f32_range_by_name() {
+    let net_with = |value: f64| {
+        let mut net = Network::new();
+        let stim = net.add_node(
+            Node::time(1, move |t| vec![if t > 0.0015 { value } else { 0.0 }]).label("big"),
+        );
+        let a = net.add_ensemble(Ensemble::new(20, 1));
+        net.connect(stim, a, Connection::new());
+        net
+    };
+    let mut sim =
+        Simulator::with_options(&net_with(1e39), 0.001, 1, opts32(1, Precision::F32)).unwrap();
+    sim.step().unwrap();
+    let e = sim.step().unwrap_err().to_string();
+    assert!(
+        e.contains("\"big\"") && e.contains("f32 range") && e.contains("1e39"),
+        "{e}"
+    );
+    let mut sim =
+        Simulator::with_options(&net_with(1e39), 0.001, 1, opts32(1, Precision::F64)).unwrap();
+    sim.run_steps(3).unwrap();
+    // a constant node is checked when the model is built
+    let mut net = Network::new();
+    net.add_node(Node::constant(vec![0.0, -4e38]).label("c"));
+    let e = match Simulator::with_options(&net, 0.001, 1, opts32(1, Precision::F32)) {
+        Err(e) => e.to_string(),
+        Ok(_) => panic!("a constant beyond the f32 range was accepted"),
+    };
+    assert!(e.contains("\"c\"") && e.contains("f32 range"), "{e}");
+    // an External node's input
+    let mut net = Network::new();
+    let ext = net.add_node(Node::external(1).label("ext"));
+    let mut sim = Simulator::with_options(&net, 0.001, 1, opts32(1, Precision::F32)).unwrap();
+    let e = sim.set_input(ext, &[f64::MAX]).unwrap_err().to_string();
+    assert!(e.contains("\"ext\"") && e.contains("f32 range"), "{e}");
+    sim.set_input(ext, &[3e38]).unwrap();
+}

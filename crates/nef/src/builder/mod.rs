@@ -21,7 +21,7 @@ pub use model::{
 };
 pub use solve::{activities, activities_at, clear_upper_simd_state, lstsq_l2, lstsq_l2nz, Solved};
 pub use validate::apply_transform;
-pub(crate) use validate::check_output;
+pub(crate) use validate::check_output_in;
 
 use crate::cpu::CpuFeatures;
 use crate::error::BuildError;
@@ -52,9 +52,11 @@ pub fn build(net: &Network, dt: f64, seed: u64, opts: &BuildOptions) -> Result<M
     for (i, node) in net.nodes.iter().enumerate() {
         let name = net.node_name(NodeId(i));
         if let NodeOutput::Constant(v) = &node.output {
-            check_output(v, v.len()).map_err(|problem| BuildError::BadFunction {
-                object: name.clone(),
-                problem,
+            check_output_in(v, v.len(), opts.precision).map_err(|problem| {
+                BuildError::BadFunction {
+                    object: name.clone(),
+                    problem,
+                }
             })?;
         }
     }

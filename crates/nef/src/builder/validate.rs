@@ -47,6 +47,30 @@ pub(crate) fn check_output(y: &[f64], expected: usize) -> Result<(), String> {
     Ok(())
 }
 
+/// [`check_output`], and in [`crate::Precision::F32`] every value within the f32 range (a
+/// larger finite double would become ±inf in the f32 state, then NaN).
+pub(crate) fn check_output_in(
+    y: &[f64],
+    expected: usize,
+    precision: crate::precision::Precision,
+) -> Result<(), String> {
+    check_output(y, expected)?;
+    if precision == crate::precision::Precision::F32 {
+        if let Some((i, v)) = y
+            .iter()
+            .enumerate()
+            .find(|(_, v)| v.abs() > f32::MAX as f64)
+        {
+            return Err(format!(
+                "returned value {v:e} at index {i}, outside the f32 range (|x| <= {:e}) of \
+                 precision 32",
+                f32::MAX
+            ));
+        }
+    }
+    Ok(())
+}
+
 pub(crate) fn transform_shape(
     object: &str,
     t: &Transform,

@@ -44,7 +44,7 @@ pub use backend::{cpu_backend, Backend, BackendFactory, BackendReport, EnergyRep
 pub use options::{ProbeData, SimCounters, SimOptions};
 pub use state::Simulator;
 
-use crate::builder::{build, check_output, Model};
+use crate::builder::{build, check_output_in, Model};
 use crate::error::{BuildError, SimError};
 use crate::network::{Network, NodeId, NodeOutput, ProbeId};
 use options::zero_threads;
@@ -176,9 +176,11 @@ impl Simulator {
                 problem: "set_input needs an External node".into(),
             });
         }
-        check_output(value, node.size_out()).map_err(|p| SimError::BadInput {
-            object: name,
-            problem: format!("value {p}"),
+        check_output_in(value, node.size_out(), model.precision).map_err(|p| {
+            SimError::BadInput {
+                object: name,
+                problem: format!("value {p}"),
+            }
         })?;
         self.node_out[n.0].copy_from_slice(value);
         Ok(())

@@ -4,7 +4,7 @@
 use super::decode::{decode, neuron_vector};
 use super::state::{ConnState, EnsState, Simulator};
 use crate::builder::{
-    apply_transform, check_output, Filter, Model, ProbeSource, Signal, Sink, Source,
+    apply_transform, check_output_in, Filter, Model, ProbeSource, Signal, Sink, Source,
 };
 use crate::error::SimError;
 use crate::network::NodeOutput;
@@ -97,13 +97,13 @@ impl Simulator {
                 }
                 NodeOutput::Time { size_out, f } => {
                     let y = f(t);
-                    check_output(&y, *size_out)
+                    check_output_in(&y, *size_out, model.precision)
                         .map_err(|p| at.bad(&name(), format!("output {p}")))?;
                     self.node_out[n].copy_from_slice(&y);
                 }
                 NodeOutput::TimeInput { size_out, f, .. } => {
                     let y = f(t, &self.node_in[n]);
-                    check_output(&y, *size_out)
+                    check_output_in(&y, *size_out, model.precision)
                         .map_err(|p| at.bad(&name(), format!("output {p}")))?;
                     self.node_out[n].copy_from_slice(&y);
                 }
@@ -397,7 +397,7 @@ pub(crate) fn compute_value<'a>(
             match function {
                 Some((fsize, f)) => {
                     let y = f(&cs.scratch);
-                    check_output(&y, *fsize)
+                    check_output_in(&y, *fsize, model.precision)
                         .map_err(|p| format!("function {p} for input {:?}", cs.scratch))?;
                     apply_transform(transform, &y, &mut cs.value);
                 }
