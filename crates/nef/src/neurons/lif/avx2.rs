@@ -526,8 +526,8 @@ impl LifStep<f32> {
             };
             self.finish_spikes::<true>(spikes, js, vb, &mut [], gv, gj);
             spiked.extend(spikes.iter().map(|&s| start as u32 + s));
-            for i in m8..m {
-                if self.step_one_packed(src.j1(start + i), &mut vb[i]) {
+            for (i, s) in vb.iter_mut().enumerate().skip(m8) {
+                if self.step_one_packed(src.j1(start + i), s) {
                     spiked.push((start + i) as u32);
                 }
             }
