@@ -8,7 +8,8 @@
 //! `--model direct` runs the Direct-mode `nef` network, `--model spiking` the LIF network with
 //! `--neurons N` per ensemble, network seed `--seed K` and `--threads T` (default all cores),
 //! on `--backend cpu|loihi|spinnaker` (the chip models of the `neuromorphic` crate, a
-//! dev-dependency of this example only).
+//! dev-dependency of this example only); `--precision 32` runs the cpu backend in float32
+//! (`nef::Precision::F32`, Nengo's `precision.bits = 32`; default 64).
 
 use clap::{Parser, ValueEnum};
 use cpg::metrics::{gait_report, time_to_lock};
