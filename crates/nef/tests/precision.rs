@@ -209,3 +209,27 @@ fn f32_refuses_values_outside_the_f32_range_by_name() {
     assert!(e.contains("\"ext\"") && e.contains("f32 range"), "{e}");
     sim.set_input(ext, &[3e38]).unwrap();
 }
+
+/// `reset` in F32 restores the initial f32 state: a second run gives the first run's bits.
+#[test]
+fn f32_reset_replays_the_same_bits() {
+    let (net, probes) = looped();
+    let mut sim = Simulator::with_options(&net, 0.001, 3, opts32(2, Precision::F32)).unwrap();
+    let record = |sim: &mut Simulator| {
+        sim.run_steps(150).unwrap();
+        probes
+            .iter()
+            .map(|&p| {
+                sim.data(p)
+                    .data
+                    .iter()
+                    .map(|x| x.to_bits())
+                    .collect::<Vec<_>>()
+            })
+            .collect::<Vec<_>>()
+    };
+    let first = record(&mut sim);
+    sim.reset();
+    assert_eq!(sim.n_steps(), 0);
+    assert_eq!(record(&mut sim), first);
+}
