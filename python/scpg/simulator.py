@@ -174,6 +174,8 @@ class Simulator:
                 self.seed & 0xFFFFFFFFFFFFFFFF,
                 threads=threads,
                 backend=backend,
+                # Nengo's rc precision: 32 runs nef's float32 mode (the cpu backend)
+                precision=int(nengo.rc.get("precision", "bits")),
             )
         except _scpg.BuildFailed as e:
             raise BuildError(str(e)) from None

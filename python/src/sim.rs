@@ -506,8 +506,11 @@ impl NefSimulator {
 impl NefSimulator {
     /// Builds a description. `threads`: None = all cores. `cache`: use the decoder cache.
     /// `backend`: "cpu" (nef), "loihi" or "spinnaker" (the chip models of `neuromorphic`).
+    /// `precision`: float bits of the cpu backend, 64 or 32 (Nengo's `precision.bits`; the
+    /// fixed-point chip models ignore it).
     #[new]
-    #[pyo3(signature = (desc, dt, seed, threads=None, cache=true, backend="cpu"))]
+    #[pyo3(signature = (desc, dt, seed, threads=None, cache=true, backend="cpu", precision=64))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
         desc: &Bound<'_, PyDict>,
@@ -516,7 +519,10 @@ impl NefSimulator {
         threads: Option<usize>,
         cache: bool,
         backend: &str,
+        precision: u32,
     ) -> PyResult<Self> {
+        let precision = Precision::from_bits(precision)
+            .map_err(|e| PyValueError::new_err(format!("precision: {e}")))?;
         let errors: ErrorSlot = Arc::new(Mutex::new(None));
         let cb = Callbacks {
             errors: errors.clone(),
@@ -531,6 +537,11 @@ impl NefSimulator {
                     CachePolicy::FromEnv
                 } else {
                     CachePolicy::Disabled
+                },
+                precision: if backend == "cpu" {
+                    precision
+                } else {
+                    Precision::F64
                 },
                 ..Default::default()
             },
