@@ -128,7 +128,55 @@ impl Simulator {
         sim.check_parallel_plan()
             .map_err(|what| BuildError::Internal { what })?;
         sim.reset();
+        if sim.model.precision == Precision::F32 {
+            sim.check_f32_model()?;
+        }
         Ok(sim)
+    }
+
+    /// [`Precision::F32`]'s checks of the assembled simulator, for a model built in either
+    /// precision (`Model::precision` may be switched after the build): every constant node
+    /// output within the f32 range, and the rounded encoders, biases and decoders of each
+    /// ensemble finite (a larger double rounds to ±inf, which makes the currents infinite and
+    /// the neuron state NaN).
+    fn check_f32_model(&self) -> Result<(), BuildError> {
+        let m = &self.model;
+        for (i, node) in m.nodes.iter().enumerate() {
+            if let NodeOutput::Constant(v) = &node.output {
+                crate::builder::check_output_in(v, v.len(), Precision::F32).map_err(|problem| {
+                    BuildError::BadFunction {
+                        object: if node.label.is_empty() {
+                            format!("node {i}")
+                        } else {
+                            format!("node \"{}\"", node.label)
+                        },
+                        problem,
+                    }
+                })?;
+            }
+        }
+        let hot = self.hot32.as_slice();
+        for (e, st) in m.ensembles.iter().zip(&self.ens) {
+            for (field, r) in [
+                ("encoders", &st.enc_t),
+                ("bias", &st.bias),
+                ("decoders", &st.dec_w),
+            ] {
+                if let Some(k) = hot[r.clone()].iter().position(|x| !x.is_finite()) {
+                    return Err(BuildError::InvalidParameter {
+                        object: e.name.clone(),
+                        field: field.to_string(),
+                        value: format!("a value beyond the f32 range at index {k}"),
+                        allowed: format!(
+                            "|x| <= {:e} (precision 32; the gains and scaled encoders, biases \
+                             and decoders with any transform folded in are rounded to f32)",
+                            f32::MAX
+                        ),
+                    });
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Checks what the `unsafe` accesses of the parallel step (`step.rs`) rely on, so that a

@@ -138,7 +138,13 @@ impl Simulator {
                     *g = Some(at.bad(&c.name, p));
                     return;
                 }
-                filter_update(model.precision, &c.filter, &self.filt[ci], &cs.value, next);
+                if let Err(p) =
+                    filter_update(model.precision, &c.filter, &self.filt[ci], &cs.value, next)
+                {
+                    let mut g = side_error.lock().unwrap_or_else(|p| p.into_inner());
+                    *g = Some(at.bad(&c.name, p));
+                    return;
+                }
             }
         };
         let task = EnsembleTask {
@@ -162,7 +168,10 @@ impl Simulator {
             // SAFETY: the connections in `outgoing[i]` have ensemble i as their only pre, so
             // no other task of this loop touches their next state; `filt` is not written
             // during the loop.
-            unsafe { task.step_ensemble(i, st) };
+            if let Err((object, problem)) = unsafe { task.step_ensemble(i, st) } {
+                let mut g = side_error.lock().unwrap_or_else(|p| p.into_inner());
+                g.get_or_insert_with(|| at.bad(&object, problem));
+            }
         };
         // odd steps run each thread's ensembles backwards: see `team`. With
         // `functions_on_calling_thread` the tail item runs here first, on this thread.
@@ -227,7 +236,8 @@ impl Simulator {
                 &self.filt[ci],
                 &cs.value,
                 &mut self.filt_next[ci],
-            );
+            )
+            .map_err(|p| at.bad(&c.name, p))?;
         }
         Ok(())
     }
@@ -478,7 +488,8 @@ pub(crate) fn round_all(x: &mut [f64]) {
 /// One step of a connection's filter from this step's value `u`: Lowpass by
 /// [`lowpass_update`] (in [`Precision::F32`]: `a·X + (1 − a)·u` in f32, Nengo's `OneX`
 /// operations), the others by [`Filter::step`] (the state buffers `[y | X]`; in F32 their
-/// result rounded to f32 once).
+/// result rounded to f32 once). In F32 a value `u` or a new state beyond the f32 range (±inf
+/// once rounded) is an error (the problem, for the caller to name the connection).
 #[inline]
 pub(crate) fn filter_update(
     precision: Precision,
@@ -486,7 +497,7 @@ pub(crate) fn filter_update(
     x: &[f64],
     u: &[f64],
     next: &mut [f64],
-) {
+) -> Result<(), String> {
     match (precision, f) {
         (Precision::F64, Filter::Lowpass { a }) => lowpass_update(*a, x, u, next),
         (Precision::F32, Filter::Lowpass { a }) => {
@@ -494,13 +505,31 @@ pub(crate) fn filter_update(
             for ((n, &x), &u) in next.iter_mut().zip(x).zip(u) {
                 *n = (a * x as f32 + b * u as f32) as f64;
             }
+            check_f32_range("filter input", u.iter().map(|&u| u as f32))?;
         }
         (Precision::F64, f) => f.step(u.len(), x, next, |i| u[i]),
         (Precision::F32, f) => {
             f.step(u.len(), x, next, |i| u[i]);
             round_all(next);
+            check_f32_range("filter state", next.iter().map(|&v| v as f32))?;
         }
     }
+    Ok(())
+}
+
+/// [`Precision::F32`]: the values `v` (already rounded to f32) are all finite; otherwise the
+/// problem (`what`, the index and the value), for the caller to name the object and step.
+#[inline]
+pub(crate) fn check_f32_range(what: &str, v: impl Iterator<Item = f32>) -> Result<(), String> {
+    for (k, x) in v.enumerate() {
+        if !x.is_finite() {
+            return Err(format!(
+                "{what} {x} at index {k}: beyond the f32 range (|x| <= {:e}) of precision 32",
+                f32::MAX
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// What the task of one neural ensemble reads and writes (see the module docs).
@@ -526,7 +555,10 @@ impl EnsembleTask<'_> {
     /// # Safety
     /// `st` is ensemble `i`'s state, and no other thread touches the `filt_next` entries of
     /// `outgoing[i]` meanwhile (each connection has one pre).
-    unsafe fn step_ensemble(&self, i: usize, st: &mut EnsState) {
+    ///
+    /// In [`Precision::F32`] a value beyond the f32 range is an error: the object (ensemble or
+    /// connection) and the problem (F64 never fails).
+    unsafe fn step_ensemble(&self, i: usize, st: &mut EnsState) -> Result<(), (String, String)> {
         let model = self.model;
         let dt = model.dt;
         let e = &model.ensembles[i];
@@ -538,7 +570,7 @@ impl EnsembleTask<'_> {
                 add_into_ensemble(model, &c.sink, &self.filt[ci][..c.size_out], st);
             }
         }
-        let Some(t) = &e.neuron else { return };
+        let Some(t) = &e.neuron else { return Ok(()) };
         if model.precision == Precision::F32 {
             // SAFETY: the caller's guarantee, passed on
             return unsafe { self.step_ensemble_f32(i, st, t.as_ref()) };
@@ -593,6 +625,7 @@ impl EnsembleTask<'_> {
                 }),
             }
         }
+        Ok(())
     }
 
     /// [`EnsembleTask::step_ensemble`] after the inputs, in [`Precision::F32`]: the input and
@@ -606,16 +639,21 @@ impl EnsembleTask<'_> {
         i: usize,
         st: &mut EnsState,
         t: &dyn crate::neurons::NeuronType,
-    ) {
+    ) -> Result<(), (String, String)> {
         let model = self.model;
         let dt = model.dt;
         let e = &model.ensembles[i];
         st.input32.clear();
         st.input32.extend(st.input.iter().map(|&x| x as f32));
+        // a sum of connections or a transform can leave the f32 range (±inf: infinite
+        // currents, NaN neuron state): `dimensions` values checked, not the neurons
+        check_f32_range("input", st.input32.iter().copied()).map_err(|p| (e.name.clone(), p))?;
         let extra = if e.has_neuron_input {
             st.neuron_in32.clear();
             st.neuron_in32
                 .extend(st.neuron_in.iter().map(|&x| x as f32));
+            check_f32_range("neuron input", st.neuron_in32.iter().copied())
+                .map_err(|p| (e.name.clone(), p))?;
             Some(st.neuron_in32.as_slice())
         } else {
             None
@@ -654,12 +692,18 @@ impl EnsembleTask<'_> {
             // SAFETY: the caller's guarantee: this task alone writes this entry
             let next = unsafe { &mut *self.filt_next.at(ci) };
             let dec = &self.dec[ci];
-            match &model.connections[ci].filter {
+            let c = &model.connections[ci];
+            match &c.filter {
                 Filter::Lowpass { a } => {
                     let (a, b) = lowpass32(*a);
                     for ((n, &x), &(col, f)) in next.iter_mut().zip(&self.filt[ci]).zip(dec) {
                         *n = (a * x as f32 + b * (f * st.dec_val[col]) as f32) as f64;
                     }
+                    check_f32_range(
+                        "filter input",
+                        dec.iter().map(|&(col, f)| (f * st.dec_val[col]) as f32),
+                    )
+                    .map_err(|p| (c.name.clone(), p))?;
                 }
                 filter => {
                     filter.step(dec.len(), &self.filt[ci], next, |k| {
@@ -667,8 +711,11 @@ impl EnsembleTask<'_> {
                         f * st.dec_val[col]
                     });
                     round_all(next);
+                    check_f32_range("filter state", next.iter().map(|&v| v as f32))
+                        .map_err(|p| (c.name.clone(), p))?;
                 }
             }
         }
+        Ok(())
     }
 }
