@@ -78,6 +78,29 @@ fn f64_stays_the_default_and_explicit_f64_is_the_same_bits() {
     assert_eq!(default, explicit);
 }
 
+/// FNV-1a (64 bits) of the little-endian bytes of every probed value, probe by probe.
+fn fnv_of_bits(data: &[Vec<u64>]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for bits in data.iter().flatten() {
+        for b in bits.to_le_bytes() {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    h
+}
+
+/// The f64 results are those of the simulator before the f32 mode: the spike count and the
+/// FNV-1a hash of the probes' f64 bits of `looped()` (seed 3, dt 1 ms, 300 steps, 2 threads)
+/// were recorded on `main` before the f32 change (the same network and run as a test there).
+#[test]
+fn f64_results_are_those_recorded_before_the_f32_mode() {
+    let (net, probes) = looped();
+    let (data, spikes) = run(&net, &probes, common::opts(2), 300);
+    assert_eq!(spikes, 107_652);
+    assert_eq!(fnv_of_bits(&data), 0x8e9b_92f7_a878_e2f1);
+}
+
 /// Every value an F32 simulator holds in its state is an f32: the probed voltages, currents
 /// and filter outputs round-trip through f32 exactly.
 #[test]
@@ -232,4 +255,163 @@ fn f32_reset_replays_the_same_bits() {
     sim.reset();
     assert_eq!(sim.n_steps(), 0);
     assert_eq!(record(&mut sim), first);
+}
+
+/// Runs `net` in F32 for up to 5 steps and returns the step error (object, step).
+fn f32_step_error(net: &Network) -> (String, u64, String) {
+    let mut sim = Simulator::with_options(net, 0.001, 1, opts32(1, Precision::F32)).unwrap();
+    for _ in 0..5 {
+        if let Err(e) = sim.step() {
+            let text = e.to_string();
+            match e {
+                SimError::BadValue { object, step, .. } => return (object, step, text),
+                other => panic!("not a BadValue: {other:?}"),
+            }
+        }
+    }
+    panic!("5 steps in f32 without an error");
+}
+
+/// Values each within the f32 range whose transform or sum leaves it are typed errors naming
+/// the ensemble (its input) or the connection (its filter input) and the step in F32; in F64
+/// the same networks run.
+#[test]
+fn f32_refuses_transforms_and_sums_beyond_the_f32_range() {
+    // a transform > 1 on a synapse=None connection: the ensemble's input is 1e30·1e10
+    let mut net = Network::new();
+    let n = net.add_node(Node::constant(vec![1e30]).label("n"));
+    let a = net.add_ensemble(Ensemble::new(20, 1).label("a"));
+    net.connect(
+        n,
+        a,
+        Connection::new()
+            .transform(Transform::Scalar(1e10))
+            .synapse(Synapse::None),
+    );
+    let (object, step, text) = f32_step_error(&net);
+    assert_eq!((object.as_str(), step), ("ensemble \"a\"", 1), "{text}");
+    assert!(
+        text.contains("input") && text.contains("f32 range"),
+        "{text}"
+    );
+    let nets_f64_run = |net: &Network| {
+        let mut sim = Simulator::with_options(net, 0.001, 1, opts32(1, Precision::F64)).unwrap();
+        sim.run_steps(5).unwrap();
+    };
+    nets_f64_run(&net);
+
+    // the same transform on a filtered connection: the filter's input, naming the connection
+    let mut net = Network::new();
+    let n = net.add_node(Node::constant(vec![1e30]).label("n"));
+    let a = net.add_ensemble(Ensemble::new(20, 1).label("a"));
+    net.connect(
+        n,
+        a,
+        Connection::new()
+            .transform(Transform::Scalar(1e10))
+            .label("big"),
+    );
+    let (object, step, text) = f32_step_error(&net);
+    assert!(object.contains("\"big\"") && step == 1, "{text}");
+    assert!(
+        text.contains("filter input") && text.contains("f32 range"),
+        "{text}"
+    );
+    nets_f64_run(&net);
+
+    // a sum of two filtered connections, each value within the range
+    let mut net = Network::new();
+    let n1 = net.add_node(Node::constant(vec![3e38]));
+    let n2 = net.add_node(Node::constant(vec![3e38]));
+    let a = net.add_ensemble(Ensemble::new(20, 1).label("sum"));
+    net.connect(n1, a, Connection::new().synapse(Synapse::Lowpass(0.0001)));
+    net.connect(n2, a, Connection::new().synapse(Synapse::Lowpass(0.0001)));
+    let (object, step, text) = f32_step_error(&net);
+    assert!(object == "ensemble \"sum\"" && step <= 3, "{text}");
+    nets_f64_run(&net);
+
+    // a decoded connection (ensemble → ensemble) whose decoded value leaves the range at run
+    // time (decoders, transform folded in, within it): f·dec_val goes into the filter
+    let mut net = Network::new();
+    let stim = net.add_node(Node::constant(vec![0.5]));
+    let a = net.add_ensemble(Ensemble::new(50, 1).label("pre"));
+    let b = net.add_ensemble(Ensemble::new(50, 1).label("post"));
+    net.connect(stim, a, Connection::new().synapse(Synapse::None));
+    net.connect(
+        a,
+        b,
+        Connection::new()
+            .function(1, |_| vec![10.0])
+            .transform(Transform::Scalar(1e38))
+            .label("dec"),
+    );
+    let (object, step, text) = f32_step_error(&net);
+    assert!(object.contains("\"dec\"") && step <= 5, "{text}");
+    assert!(text.contains("filter input"), "{text}");
+    nets_f64_run(&net);
+}
+
+/// The rounded encoders, biases and decoders of an F32 simulator are checked at assembly: a
+/// gain or a decoder (transform folded in) beyond the f32 range is an error naming the
+/// ensemble, also for a model built in f64 and switched to F32 afterwards.
+#[test]
+fn f32_refuses_hot_arrays_beyond_the_f32_range_at_assembly() {
+    let assembly_error = |net: &Network| {
+        let model = build(net, 0.001, 1, &opts32(1, Precision::F64).build).unwrap();
+        let mut m32 = model.clone();
+        m32.precision = Precision::F32;
+        Simulator::from_model(std::sync::Arc::new(model), Some(1)).unwrap();
+        match Simulator::from_model(std::sync::Arc::new(m32), Some(1)) {
+            Err(BuildError::InvalidParameter { object, field, .. }) => (object, field),
+            Err(e) => panic!("{e:?}"),
+            Ok(_) => panic!("accepted in f32"),
+        }
+    };
+    // a huge gain: the scaled encoders
+    let mut net = Network::new();
+    net.add_ensemble(
+        Ensemble::new(2, 1)
+            .label("hot")
+            .gain_bias(vec![1e39, 1.0], vec![0.0, 0.0]),
+    );
+    assert_eq!(
+        assembly_error(&net),
+        ("ensemble \"hot\"".to_string(), "encoders".to_string())
+    );
+    // a huge bias
+    let mut net = Network::new();
+    net.add_ensemble(
+        Ensemble::new(2, 1)
+            .label("hot")
+            .gain_bias(vec![1.0, 1.0], vec![0.0, -1e39]),
+    );
+    assert_eq!(assembly_error(&net).1, "bias");
+    // a huge decoder: a decoded probe's transform-free decoders are small, so a connection
+    // whose transform is folded into its decoders
+    let mut net = Network::new();
+    let a = net.add_ensemble(Ensemble::new(50, 1).label("pre"));
+    let b = net.add_ensemble(Ensemble::new(50, 1).label("post"));
+    net.connect(a, b, Connection::new().transform(Transform::Scalar(1e300)));
+    assert_eq!(
+        assembly_error(&net),
+        ("ensemble \"pre\"".to_string(), "decoders".to_string())
+    );
+}
+
+/// The constant-node range check also runs when a model built in f64 is switched to F32
+/// (`Model::precision`) before `from_model`.
+#[test]
+fn f32_checks_constant_nodes_of_a_model_switched_after_the_build() {
+    let mut net = Network::new();
+    net.add_node(Node::constant(vec![0.0, -4e38]).label("c"));
+    let mut model = build(&net, 0.001, 1, &opts32(1, Precision::F64).build).unwrap();
+    model.precision = Precision::F32;
+    match Simulator::from_model(std::sync::Arc::new(model), Some(1)) {
+        Err(e @ BuildError::BadFunction { .. }) => {
+            let e = e.to_string();
+            assert!(e.contains("\"c\"") && e.contains("f32 range"), "{e}");
+        }
+        Err(e) => panic!("{e:?}"),
+        Ok(_) => panic!("a constant beyond the f32 range was accepted"),
+    }
 }
