@@ -101,11 +101,14 @@ fn f64_results_are_those_recorded_before_the_f32_mode() {
     assert_eq!(fnv_of_bits(&data), 0x8e9b_92f7_a878_e2f1);
 }
 
-/// Every value an F32 simulator holds in its state is an f32: the probed voltages, currents
-/// and filter outputs round-trip through f32 exactly.
+/// Every value an F32 simulator holds in its state is an f32: the probed voltages, currents,
+/// filter outputs, ensemble inputs and unfiltered decoded values round-trip through f32
+/// exactly.
 #[test]
 fn f32_state_values_are_f32_numbers() {
-    let (net, probes) = looped();
+    let (mut net, mut probes) = looped();
+    probes.push(net.probe(Probe::new(EnsembleId(0), ProbeAttr::Input)));
+    probes.push(net.probe(Probe::decoded(EnsembleId(1))));
     let mut sim = Simulator::with_options(&net, 0.001, 3, opts32(1, Precision::F32)).unwrap();
     assert_eq!(sim.model().precision, Precision::F32);
     sim.run_steps(200).unwrap();

@@ -254,6 +254,9 @@ impl Simulator {
                     for (v, &(col, a)) in ps.value.iter_mut().zip(&ps.dec) {
                         *v = a * dv[col];
                     }
+                    if model.precision == Precision::F32 {
+                        round_all(&mut ps.value);
+                    }
                 }
                 ProbeSource::Signal(s) => {
                     read_signal(
@@ -266,9 +269,14 @@ impl Simulator {
                     );
                     ps.value.copy_from_slice(&ps.scratch);
                 }
-                ProbeSource::EnsembleInput(e) => ps
-                    .value
-                    .copy_from_slice(&self.ens[*e].input[p.slice.clone()]),
+                ProbeSource::EnsembleInput(e) => {
+                    ps.value
+                        .copy_from_slice(&self.ens[*e].input[p.slice.clone()]);
+                    // F32: the input as the ensemble uses it (`input32`)
+                    if model.precision == Precision::F32 {
+                        round_all(&mut ps.value);
+                    }
+                }
                 ProbeSource::Voltage(e) => {
                     let es = &self.ens[*e];
                     for (x, i) in ps.value.iter_mut().zip(p.slice.clone()) {
