@@ -112,8 +112,9 @@ fn f32_lif_voltage_traces_and_spikes_match_nengo_float32() {
 }
 
 /// Decoders for identical activities (a nef-built ensemble's, sent to Nengo) with Nengo's
-/// precision 32: float32 targets, the float64 Cholesky solve, float32 decoders. Ours: the f64
-/// solve rounded once to f32 (what [`Precision::F32`] puts in the simulator). Tolerance:
+/// precision 32: float32 targets, the float64 Cholesky solve, float32 decoders. Ours: the
+/// decoders an F32 simulator steps with (two connections solved with each `reg`, the f64 solve
+/// rounded once to f32 at assembly, read back by `Simulator::connection_decoders`). Tolerance:
 /// 1e-6 of the largest decoder (the f64 parity's bound; the two roundings to f32 add ≤ 1 ulp,
 /// 6e-8 relative).
 #[test]
@@ -121,6 +122,20 @@ fn f32_decoders_match_nengo_float32_for_identical_activities() {
     let mut net = Network::new();
     let e = net.add_ensemble(Ensemble::new(60, 2).n_eval_points(400));
     net.probe(Probe::decoded(e));
+    // the decoders compared are those the F32 simulator steps with (assembled, rounded)
+    let post = net.add_ensemble(Ensemble::new(10, 2));
+    let conns: Vec<ConnectionId> = [0.1, 0.01]
+        .iter()
+        .map(|&reg| {
+            net.connect(
+                e,
+                post,
+                Connection::new()
+                    .function(2, |x| vec![x[0] * x[1], (3.0 * x[1]).sin()])
+                    .solver(Solver::LstsqL2 { reg }),
+            )
+        })
+        .collect();
     let opts = BuildOptions {
         cache: CachePolicy::Disabled,
         precision: Precision::F32,
@@ -139,14 +154,19 @@ fn f32_decoders_match_nengo_float32_for_identical_activities() {
         .flat_map(|i| [ep[2 * i] * ep[2 * i + 1], (3.0 * ep[2 * i + 1]).sin()])
         .collect();
     let yrows: Vec<Vec<f64>> = y.chunks(2).map(|c| c.to_vec()).collect();
-    for &reg in &[0.1, 0.01] {
+    let sim = Simulator::from_model(std::sync::Arc::new(model.clone()), Some(1)).unwrap();
+    for (&reg, &conn) in [0.1, 0.01].iter().zip(&conns) {
         let r = nengo(
             json!({"cmd": "decoders", "activities": rows, "targets": yrows, "reg": reg, "precision": 32}),
         );
         let want = matf(&r["decoders"]);
         assert!(want.iter().flatten().all(|&w| w == w as f32 as f64));
-        let got = nef::builder::lstsq_l2(a.as_ref(), &[&y], &[2], reg).unwrap();
-        let dec: Vec<f32> = got[0].0.iter().map(|&d| d as f32).collect();
+        let dec = sim.connection_decoders(conn).unwrap();
+        assert_eq!(dec.len(), n * 2);
+        assert!(
+            dec.iter().all(|&d| d == d as f32 as f64),
+            "not f32 decoders"
+        );
         let scale = want.iter().flatten().fold(0.0f64, |s, v| s.max(v.abs()));
         let mut worst = 0.0f64;
         for j in 0..n {

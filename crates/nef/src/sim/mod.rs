@@ -100,6 +100,30 @@ impl Simulator {
     pub fn model(&self) -> &Arc<Model> {
         &self.model
     }
+    /// The decoders a decoded connection is stepped with, `n_pre × size_out` row-major, as
+    /// the step reads them: in [`crate::Precision::F32`] the assembled (rounded) f32 values,
+    /// widened, times the merge factor of their column (1 unless merged with a multiple);
+    /// `None` for a connection not decoded from an ensemble's neurons.
+    pub fn connection_decoders(&self, c: crate::network::ConnectionId) -> Option<Vec<f64>> {
+        let conn = self.model.connections.get(c.0)?;
+        let crate::builder::Source::Decoded { ens, .. } = &conn.source else {
+            return None;
+        };
+        let st = &self.ens[*ens];
+        let map = &self.conn_dec[c.0];
+        let n = self.model.ensembles[*ens].n_neurons;
+        let w = st.dec_width;
+        let weight = |i: usize| match self.model.precision {
+            crate::Precision::F64 => self.hot.as_slice()[st.dec_w.clone()][i],
+            crate::Precision::F32 => self.hot32.as_slice()[st.dec_w.clone()][i] as f64,
+        };
+        Some(
+            (0..n)
+                .flat_map(|j| map.iter().map(move |&(col, f)| (j, col, f)))
+                .map(|(j, col, f)| f * weight(j * w + col))
+                .collect(),
+        )
+    }
     /// Time step in seconds.
     pub fn dt(&self) -> f64 {
         self.model.dt
