@@ -177,9 +177,7 @@ impl NeuronType for Lif {
             if cpu.has_avx512() {
                 // SAFETY: `cpu` enables AVX-512 F/VL/DQ/BW, FMA and POPCNT only where
                 // `CpuFeatures::detect` found them on this CPU.
-                unsafe {
-                    self.step_encoded_t_avx512(dt, bias, enc_t, u, extra, current, state, out)
-                };
+                unsafe { self.step_encoded_avx512(dt, bias, enc_t, u, extra, current, state, out) };
                 return;
             }
             if cpu.has_avx2_fma() {
@@ -411,40 +409,25 @@ impl Lif {
         }
     }
 
-    /// [`Lif::step_encoded_impl`] in `f32` compiled for AVX-512 (16 lanes).
+    /// [`Lif::step_encoded_impl`] compiled for AVX-512 (same bits, see [`Lif::step_avx2`]; f64
+    /// 8 lanes, f32 16 lanes).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma,popcnt")]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn step_encoded_t_avx512(
+    unsafe fn step_encoded_avx512<T: LifFloat>(
         &self,
         dt: f64,
-        bias: &[f32],
-        enc_t: &[f32],
-        u: &[f32],
-        extra: Option<&[f32]>,
-        current: &mut Vec<f32>,
-        state: &mut NeuronState<f32>,
+        bias: &[T],
+        enc_t: &[T],
+        u: &[T],
+        extra: Option<&[T]>,
+        current: &mut Vec<T>,
+        state: &mut NeuronState<T>,
         out: &mut StepOutput,
-    ) {
-        self.step_encoded_impl::<f32, X86Compact>(dt, bias, enc_t, u, extra, current, state, out)
-    }
-
-    /// [`Lif::step_encoded_impl`] compiled for AVX-512 (same bits, see [`Lif::step_avx2`]).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma,popcnt")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn step_encoded_avx512(
-        &self,
-        dt: f64,
-        bias: &[f64],
-        enc_t: &[f64],
-        u: &[f64],
-        extra: Option<&[f64]>,
-        current: &mut Vec<f64>,
-        state: &mut NeuronState,
-        out: &mut StepOutput,
-    ) {
-        self.step_encoded_impl::<f64, X86Compact>(dt, bias, enc_t, u, extra, current, state, out)
+    ) where
+        X86Compact: Compact<T::Mask>,
+    {
+        self.step_encoded_impl::<T, X86Compact>(dt, bias, enc_t, u, extra, current, state, out)
     }
 
     /// [`Lif::step_impl`] compiled for AVX2 + FMA. Same operations, so the same bits: Rust never
