@@ -333,6 +333,16 @@ fn f32_refuses_transforms_and_sums_beyond_the_f32_range() {
     assert!(object == "ensemble \"sum\"" && step <= 3, "{text}");
     nets_f64_run(&net);
 
+    // an input within the range whose currents (gain·encoder·x) would leave it
+    let mut net = Network::new();
+    let n = net.add_node(Node::constant(vec![1e38]));
+    let a = net.add_ensemble(Ensemble::new(20, 1).label("j"));
+    net.connect(n, a, Connection::new().synapse(Synapse::None));
+    let (object, step, text) = f32_step_error(&net);
+    assert_eq!((object.as_str(), step), ("ensemble \"j\"", 1), "{text}");
+    assert!(text.contains("neuron current"), "{text}");
+    nets_f64_run(&net);
+
     // a decoded connection (ensemble → ensemble) whose decoded value leaves the range at run
     // time (decoders, transform folded in, within it): f·dec_val goes into the filter
     let mut net = Network::new();

@@ -328,6 +328,17 @@ impl Simulator {
                 current: Vec::with_capacity(if f32_mode { 0 } else { e.n_neurons }),
                 current32: Vec::with_capacity(if f32_mode { e.n_neurons } else { 0 }),
                 input32: padded_zeros(if f32_mode { e.dimensions } else { 0 }),
+                current_bound: if f32_mode {
+                    let b = e.bias.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                    let enc = e
+                        .scaled_encoders
+                        .chunks(e.dimensions.max(1))
+                        .map(|row| row.iter().map(|x| x.abs()).sum::<f64>())
+                        .fold(0.0f64, f64::max);
+                    (b, enc)
+                } else {
+                    (0.0, 0.0)
+                },
                 neuron_in32: Vec::new(),
                 dec_val32: padded_zeros(if f32_mode { md.width } else { 0 }),
                 state: if f32_mode {

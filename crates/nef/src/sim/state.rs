@@ -21,6 +21,9 @@ pub(crate) struct EnsState {
     pub(crate) state32: NeuronState<f32>,
     pub(crate) current32: Vec<f32>,
     pub(crate) input32: Vec<f32>,
+    /// [`crate::Precision::F32`]: `(max |bias|, max over neurons of Σ_d |scaled encoder|)`,
+    /// which bound every neuron's current by `b + e·max|input| + max|neuron input|` (0 in F64).
+    pub(crate) current_bound: (f64, f64),
     pub(crate) neuron_in32: Vec<f32>,
     pub(crate) dec_val32: Vec<f32>,
     pub(crate) out: StepOutput,

@@ -666,6 +666,28 @@ impl EnsembleTask<'_> {
         } else {
             None
         };
+        // in-range inputs can still make a current beyond the f32 range: checked against the
+        // bound b + e·max|x| + max|neuron input| (a little slack for the f32 roundings), so
+        // nothing per neuron in the kernel
+        let (b, enc) = st.current_bound;
+        let x_max = st
+            .input32
+            .iter()
+            .fold(0.0f64, |m, &x| m.max((x as f64).abs()));
+        let n_max = extra.map_or(0.0, |v| {
+            v.iter().fold(0.0f64, |m, &x| m.max((x as f64).abs()))
+        });
+        let bound = (b + enc * x_max + n_max) * (1.0 + 1e-5);
+        if bound > f32::MAX as f64 {
+            return Err((
+                e.name.clone(),
+                format!(
+                    "input (max |x| {x_max:e}) can make a neuron current beyond the f32 range \
+                     (|J| <= {:e}) of precision 32 (bound {bound:e})",
+                    f32::MAX
+                ),
+            ));
+        }
         let (bias, enc_t) = (&self.hot32[st.bias.clone()], &self.hot32[st.enc_t.clone()]);
         if st.record_current {
             crate::neurons::encode(bias, enc_t, &st.input32, extra, &mut st.current32);
