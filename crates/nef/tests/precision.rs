@@ -92,7 +92,8 @@ fn fnv_of_bits(data: &[Vec<u64>]) -> u64 {
 
 /// The f64 results are those of the simulator before the f32 mode: the spike count and the
 /// FNV-1a hash of the probes' f64 bits of `looped()` (seed 3, dt 1 ms, 300 steps, 2 threads)
-/// were recorded on `main` before the f32 change (the same network and run as a test there).
+/// were recorded on `main` before the f32 change (at 5410edf, where the f32 branch starts; the
+/// same network and run as a test there).
 #[test]
 fn f64_results_are_those_recorded_before_the_f32_mode() {
     let (net, probes) = looped();
