@@ -3,9 +3,9 @@
 //! `scpg-live-1`).
 //!
 //! Two threads: the loop runs on a thread of its own ([`crate::app::execute_live`] with a
-//! [`Driver`], which sees every step, applies the page's commands between steps and sleeps to
+//! `Driver`, which sees every step, applies the page's commands between steps and sleeps to
 //! keep simulated time at `speed` × wall time); the calling thread runs the server (axum on
-//! 127.0.0.1 only, a Tokio runtime on that one thread). They meet in a [`Hub`]: commands go to
+//! 127.0.0.1 only, a Tokio runtime on that one thread). They meet in a `Hub`: commands go to
 //! the loop through a channel (each with its connection's reply channel, for `ack` and
 //! `error`), state messages go to every page through a broadcast channel, the latest `hello`
 //! and page are kept for pages that connect later. At the user's stop (or Ctrl-C, or

@@ -154,7 +154,7 @@ impl NeuronType for Lif {
             dt, bias, enc_t, u, extra, current, state, out,
         );
     }
-    /// The `f32` kernels: the branch-free block of [`LifStep::run`] in `f32` (8 lanes on AVX2,
+    /// The `f32` kernels: the branch-free block of `LifStep::run` in `f32` (8 lanes on AVX2,
     /// 16 on the AVX-512 build), selected on `cpu` like the `f64` ones.
     fn step_f32(&self, dt: f64, j: &[f32], state: &mut NeuronState<f32>, out: &mut StepOutput) {
         self.step_on_f32(CpuFeatures::detect(), dt, j, state, out);
