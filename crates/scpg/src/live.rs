@@ -15,9 +15,9 @@
 use crate::app::{self, RunReport};
 use crate::scenario::Scenario;
 use crate::sim::{
-    self, BodyRecord, LiveControls, LiveDriver, Progress, RunRecord, Steering, StepSink, StopReason,
+    self, BodyRecord, LiveCommand, LiveControls, LiveDriver, LiveSummary, Progress, RunRecord,
+    Steering, StepSink, StopReason,
 };
-use crate::summary::{LiveCommand, LiveSummary};
 use anyhow::{Context, Result};
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::State;

@@ -735,6 +735,34 @@ impl LiveControls<'_, '_> {
     }
 }
 
+/// A command of a live run as the loop applied it (`summary.live.commands`).
+#[derive(Debug, Clone, Serialize)]
+pub struct LiveCommand {
+    /// Simulated time from which it acted (s).
+    pub t_s: f64,
+    /// The command with the values as applied (after bounding), as the page sent it
+    /// otherwise (docs/viewer.md, "Live").
+    pub command: serde_json::Value,
+}
+
+/// What made a run live (`scpg live`): the pacing and every command of its user, so that the
+/// drives, controller and water of the run can be told from the scenario's.
+#[derive(Debug, Clone, Serialize)]
+pub struct LiveSummary {
+    /// The pacing asked for when the run started (simulated s per wall s).
+    pub speed: f64,
+    /// The commands since the start or the last reset, in order.
+    pub commands: Vec<LiveCommand>,
+    /// The water at the end (the zones as the commands left them; null without a body). The
+    /// folder's plots, animation and viewer draw the scenario's `water`.
+    pub final_water: Option<swim::WaterField>,
+    /// The heading controller at the end: on or off.
+    pub final_controller: bool,
+    /// The controller's target at the end (deg). The heading metrics and plots of the folder
+    /// are against the scenario's `control.target_heading_deg`.
+    pub final_target_heading_deg: f64,
+}
+
 /// Steers a live run ([`run_live`]): sees every step (as a [`StepSink`]), changes the loop's
 /// settings before each step, paces the loop to the wall clock, and ends or resets it.
 pub trait LiveDriver: StepSink {
@@ -746,7 +774,7 @@ pub trait LiveDriver: StepSink {
     fn spikes(&mut self, _spikes: &[(u32, f64)]) {}
     /// The pacing and the commands applied since the start or the last reset (the summary's
     /// `live`).
-    fn live_summary(&self) -> crate::summary::LiveSummary;
+    fn live_summary(&self) -> LiveSummary;
 }
 
 /// Both sinks of a live run, in turn: the run folder's stream and the driver.

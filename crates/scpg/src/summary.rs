@@ -159,34 +159,6 @@ pub struct MathsReference {
     pub high_freq_power_fraction: Option<f64>,
 }
 
-/// A command of a live run as the loop applied it (`summary.live.commands`).
-#[derive(Debug, Clone, Serialize)]
-pub struct LiveCommand {
-    /// Simulated time from which it acted (s).
-    pub t_s: f64,
-    /// The command with the values as applied (after bounding), as the page sent it
-    /// otherwise (docs/viewer.md, "Live").
-    pub command: serde_json::Value,
-}
-
-/// What made a run live (`scpg live`): the pacing and every command of its user, so that the
-/// drives, controller and water of the run can be told from the scenario's.
-#[derive(Debug, Clone, Serialize)]
-pub struct LiveSummary {
-    /// The pacing asked for when the run started (simulated s per wall s).
-    pub speed: f64,
-    /// The commands since the start or the last reset, in order.
-    pub commands: Vec<LiveCommand>,
-    /// The water at the end (the zones as the commands left them; null without a body). The
-    /// folder's plots, animation and viewer draw the scenario's `water`.
-    pub final_water: Option<swim::WaterField>,
-    /// The heading controller at the end: on or off.
-    pub final_controller: bool,
-    /// The controller's target at the end (deg). The heading metrics and plots of the folder
-    /// are against the scenario's `control.target_heading_deg`.
-    pub final_target_heading_deg: f64,
-}
-
 /// Everything in `summary.json`.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
@@ -265,7 +237,7 @@ pub struct Summary {
     /// Ψ against the maths model (`analysis.maths_reference`); null when not asked for.
     pub maths_reference: Option<MathsReference>,
     /// A live run's pacing and commands; null for a batch run.
-    pub live: Option<LiveSummary>,
+    pub live: Option<crate::sim::LiveSummary>,
     /// Notes about outputs that do not apply (e.g. no spikes for the maths model).
     pub notes: Vec<String>,
     /// Files in the run folder.
