@@ -75,10 +75,7 @@ pub struct LiveOptions {
     pub speed: f64,
 }
 
-/// `v` rounded to 5 significant digits, null when not finite (as the viewer's data).
-fn r(v: f64) -> Value {
-    crate::viewer::round5(v)
-}
+use crate::viewer::{round5 as r, zone_json};
 
 /// A time (s) to the microsecond: times are not rounded to 5 significant digits, which would
 /// lose the sample interval after 100 s.
@@ -631,10 +628,8 @@ impl Driver {
                 "controller": self.scn.control.enabled,
                 "target_heading_deg": r(self.scn.control.target_heading_deg),
                 "heading_deg": null, "turn_rate_deg_s": null,
-                "zones": self.scn.water.zones.iter().map(|z| json!({
-                    "name": z.name, "min_m": z.min_m, "max_m": z.max_m, "velocity_mps": z.velocity_mps,
-                })).collect::<Vec<_>>(),
-                "current_mps": self.scn.water.current_mps,
+                "zones": self.scn.water.zones.iter().map(zone_json).collect::<Vec<_>>(),
+                "current_mps": self.scn.water.current_mps.map(r),
             },
         });
         let hello: Arc<str> = Arc::from(hello.to_string());
@@ -648,19 +643,9 @@ impl Driver {
     fn read_status(&mut self, c: &LiveControls<'_, '_>) {
         let yaw = c.averaged_yaw_rad();
         let turn = self.turn_rate_deg_s();
-        let zones = c.water().map_or_else(Vec::new, |w| {
-            w.zones
-                .iter()
-                .map(|z| {
-                    json!({
-                        "name": z.name,
-                        "min_m": [r(z.min_m[0]), r(z.min_m[1])],
-                        "max_m": [r(z.max_m[0]), r(z.max_m[1])],
-                        "velocity_mps": [r(z.velocity_mps[0]), r(z.velocity_mps[1])],
-                    })
-                })
-                .collect()
-        });
+        let zones: Vec<Value> = c
+            .water()
+            .map_or_else(Vec::new, |w| w.zones.iter().map(zone_json).collect());
         let current = c.water().map_or([0.0; 2], |w| w.current_mps);
         self.last_settings = (
             c.water().cloned(),

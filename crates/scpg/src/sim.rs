@@ -598,17 +598,10 @@ pub fn run_streamed(
     sink: Option<&mut dyn StepSink>,
     max_record_samples: usize,
 ) -> Result<RunOutcome, SimError> {
-    let t_build = Instant::now();
-    let built = match build_run(scn, file, with_perturbations, stop, progress) {
-        Err(SimError::Cancelled) => {
-            progress.end();
-            let mut out = RunOutcome::empty(scn, file, StopReason::Interrupted)?;
-            out.build_s = t_build.elapsed().as_secs_f64();
-            return Ok(out);
-        }
-        r => r?,
+    let (built, build_s) = match build_or_stopped(scn, file, with_perturbations, stop, progress)? {
+        Build::Built(b, s) => (*b, s),
+        Build::Stopped(out) => return Ok(*out),
     };
-    let build_s = t_build.elapsed().as_secs_f64();
     let n_steps = scn.n_steps();
     let mut sink = sink;
     // A reborrow of the sink for one call (the trait object's lifetime shortened to it).
@@ -826,17 +819,10 @@ pub fn run_live(
 ) -> Result<RunOutcome, SimError> {
     let n_steps = scn.n_steps();
     loop {
-        let t_build = Instant::now();
-        let built = match build_run(scn, file, true, stop, progress) {
-            Err(SimError::Cancelled) => {
-                progress.end();
-                let mut out = RunOutcome::empty(scn, file, StopReason::Interrupted)?;
-                out.build_s = t_build.elapsed().as_secs_f64();
-                return Ok(out);
-            }
-            r => r?,
+        let (built, build_s) = match build_or_stopped(scn, file, true, stop, progress)? {
+            Build::Built(b, s) => (*b, s),
+            Build::Stopped(out) => return Ok(*out),
         };
-        let build_s = t_build.elapsed().as_secs_f64();
         let mut tee = Tee {
             series: &mut *series,
             driver: &mut *driver,
@@ -945,6 +931,35 @@ fn build_run(
         model,
         body,
     })
+}
+
+/// What [`build_or_stopped`] gives.
+enum Build {
+    /// The built run and the wall time of its build (s).
+    Built(Box<BuiltRun>, f64),
+    /// The stop flag cancelled the build: the outcome of a run that recorded nothing
+    /// ([`StopReason::Interrupted`]).
+    Stopped(Box<RunOutcome>),
+}
+
+/// [`build_run`], or, when the stop flag cancels it, the outcome of a run stopped in its build.
+fn build_or_stopped(
+    scn: &Scenario,
+    file: &str,
+    with_perturbations: bool,
+    stop: &AtomicBool,
+    progress: &mut dyn Progress,
+) -> Result<Build, SimError> {
+    let t_build = Instant::now();
+    match build_run(scn, file, with_perturbations, stop, progress) {
+        Err(SimError::Cancelled) => {
+            progress.end();
+            let mut out = RunOutcome::empty(scn, file, StopReason::Interrupted)?;
+            out.build_s = t_build.elapsed().as_secs_f64();
+            Ok(Build::Stopped(Box::new(out)))
+        }
+        r => Ok(Build::Built(Box::new(r?), t_build.elapsed().as_secs_f64())),
+    }
 }
 
 /// A progress sink that only hands on a thread-safe callback (for the build thread).

@@ -40,6 +40,16 @@ pub(crate) fn round5(v: f64) -> Value {
 
 use round5 as r;
 
+/// A water zone as the page draws it: name, corners (m), velocity (m/s).
+pub(crate) fn zone_json(z: &swim::WaterZone) -> Value {
+    json!({
+        "name": z.name,
+        "min_m": [r(z.min_m[0]), r(z.min_m[1])],
+        "max_m": [r(z.max_m[0]), r(z.max_m[1])],
+        "velocity_mps": [r(z.velocity_mps[0]), r(z.velocity_mps[1])],
+    })
+}
+
 fn series(v: impl Iterator<Item = f64>) -> Value {
     Value::Array(v.map(r).collect())
 }
@@ -126,12 +136,7 @@ pub fn data(rec: &RunRecord, scn: &Scenario, s: &Summary, live: bool) -> Value {
             }).collect::<Vec<_>>(),
             "frames": frames,
             "bounds_m": [[r(x0), r(y0)], [r(x1), r(y1)]],
-            "zones": scn.water.zones.iter().map(|z| json!({
-                "name": z.name,
-                "min_m": [r(z.min_m[0]), r(z.min_m[1])],
-                "max_m": [r(z.max_m[0]), r(z.max_m[1])],
-                "velocity_mps": [r(z.velocity_mps[0]), r(z.velocity_mps[1])],
-            })).collect::<Vec<_>>(),
+            "zones": scn.water.zones.iter().map(zone_json).collect::<Vec<_>>(),
             "current_mps": [r(scn.water.current_mps[0]), r(scn.water.current_mps[1])],
             "target_heading_deg": r(scn.control.target_heading_deg),
             "controller": scn.control.enabled,
